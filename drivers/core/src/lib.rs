@@ -1,0 +1,25 @@
+//! Camera drivers for fovea: the dual-stream [`Sensor`] seam, the fovea USB protocol and the
+//! in-process mock USB device.
+//!
+//! This crate links no system library: the libusb-backed transport lives in `fovea_driver_usb`,
+//! so everything here builds and is tested anywhere.
+//!
+//! # Layout
+//! - [`sensor`]: [`Sensor`], [`FrameSink`], stream configuration, frame metadata, ROI schedules.
+//! - [`error`]: [`ErrorKind`] and the error types classified by it.
+//! - [`usb`]: protocol codec, [`UsbTransport`](usb::UsbTransport),
+//!   [`UsbSensor`](usb::UsbSensor), [`DeviceCore`](usb::DeviceCore),
+//!   [`MockUsbDevice`](usb::MockUsbDevice).
+//! - [`clock`]: CLOCK_MONOTONIC helpers.
+
+pub mod clock;
+pub mod error;
+pub mod sensor;
+pub mod usb;
+
+pub use error::{ErrorKind, SensorError, UsbError};
+pub use fovea_scene::PixelRect;
+pub use sensor::{
+    FrameMeta, FrameSink, PixelFormat, RoiSchedule, RoiTarget, Sensor, SensorCounters, SensorInfo,
+    SinkError, StreamConfig, StreamKind, VecSink, flags,
+};

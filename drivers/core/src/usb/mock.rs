@@ -1,0 +1,369 @@
+//! The mock USB device: the device side of the protocol, in process, behind [`UsbTransport`].
+//!
+//! [`MockUsbDevice`] runs a [`DeviceCore`] and serves it with libusb's transfer semantics
+//! (short transfers end a read, zero-length packets after exact multiples of the packet size,
+//! bytes beyond the buffer stay queued). A cloned [`MockHandle`] lets a test inject faults and
+//! unplug/replug the device while a [`UsbSensor`](super::UsbSensor) owns the transport.
+
+use std::collections::VecDeque;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use super::device::{DeviceCore, DeviceError, DeviceSettings, Poll, TransferKind};
+use super::protocol::{BULK_IN_EP, FrameHeader};
+use super::transport::{ControlSetup, UsbTransport};
+use crate::clock::{monotonic_ns, sleep_until_ns};
+use crate::error::{ErrorKind, UsbError};
+
+/// High-speed bulk max packet size, for the zero-length-packet rule.
+const MAX_PACKET: usize = 512;
+
+/// A fault to inject. Each is consumed by the first transfer it applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The next bulk read times out.
+    Timeout,
+    /// The next frame payload ends after `keep` bytes (a short transfer).
+    TruncatePayload {
+        /// Bytes delivered.
+        keep: usize,
+    },
+    /// One byte of the next frame payload is flipped after its CRC was computed.
+    CorruptPayload,
+    /// The next frame header's magic is damaged.
+    CorruptHeaderMagic,
+    /// The next frame header announces a payload of `len` bytes (with a valid header CRC);
+    /// the real payload follows.
+    OversizeHeader {
+        /// Announced length.
+        len: u32,
+    },
+    /// The next control request is stalled.
+    StallControl,
+}
+
+#[derive(Debug)]
+struct Shared {
+    core: DeviceCore,
+    faults: VecDeque<Fault>,
+    plugged: bool,
+    /// Incremented by every replug; an open handle from an older generation is dead.
+    generation: u64,
+    zlp_pending: bool,
+}
+
+/// Test-side control of a [`MockUsbDevice`].
+#[derive(Debug, Clone)]
+pub struct MockHandle {
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl MockHandle {
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Queues a fault.
+    pub fn inject(&self, fault: Fault) {
+        self.lock().faults.push_back(fault);
+    }
+
+    /// Faults not yet consumed.
+    pub fn pending_faults(&self) -> usize {
+        self.lock().faults.len()
+    }
+
+    /// Unplugs the device: every transfer fails as disconnected.
+    pub fn unplug(&self) {
+        let mut s = self.lock();
+        s.plugged = false;
+    }
+
+    /// Plugs the device back in. It powers up fresh (not configured, sequence 0); the old
+    /// handle stays dead until the host re-opens it.
+    pub fn replug(&self) {
+        let mut s = self.lock();
+        s.plugged = true;
+        s.generation += 1;
+        s.core.reset();
+        s.zlp_pending = false;
+    }
+
+    /// Device counters.
+    pub fn status(&self) -> super::protocol::DeviceStatus {
+        self.lock().core.status()
+    }
+}
+
+/// An in-process USB device speaking the fovea protocol.
+#[derive(Debug)]
+pub struct MockUsbDevice {
+    shared: Arc<Mutex<Shared>>,
+    generation: u64,
+}
+
+impl MockUsbDevice {
+    /// A plugged-in device rendering `settings.scene`.
+    ///
+    /// # Errors
+    /// [`fovea_scene::SceneError`] when the scene settings are invalid.
+    pub fn new(settings: DeviceSettings) -> Result<Self, fovea_scene::SceneError> {
+        let core = DeviceCore::new(settings)?;
+        let shared = Arc::new(Mutex::new(Shared {
+            core,
+            faults: VecDeque::new(),
+            plugged: true,
+            generation: 0,
+            zlp_pending: false,
+        }));
+        Ok(Self { shared, generation: 0 })
+    }
+
+    /// A handle for injecting faults and unplugging.
+    pub fn handle(&self) -> MockHandle {
+        MockHandle { shared: Arc::clone(&self.shared) }
+    }
+
+    fn lock(&self) -> Result<MutexGuard<'_, Shared>, UsbError> {
+        let s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if !s.plugged || s.generation != self.generation {
+            return Err(UsbError::new(ErrorKind::Disconnected, "mock device is unplugged"));
+        }
+        Ok(s)
+    }
+
+    fn stall_if_injected(s: &mut Shared) -> Result<(), UsbError> {
+        if s.faults.front() == Some(&Fault::StallControl) {
+            s.faults.pop_front();
+            return Err(UsbError::new(ErrorKind::Protocol, "control request stalled (injected)"));
+        }
+        Ok(())
+    }
+}
+
+fn stall(e: DeviceError) -> UsbError {
+    UsbError::new(ErrorKind::Protocol, format!("device stalled the request: {e}"))
+}
+
+impl UsbTransport for MockUsbDevice {
+    fn control_in(
+        &mut self,
+        setup: ControlSetup,
+        buf: &mut [u8],
+        _timeout: Duration,
+    ) -> Result<usize, UsbError> {
+        let mut s = self.lock()?;
+        Self::stall_if_injected(&mut s)?;
+        s.core.control_in(setup.request, buf, monotonic_ns()).map_err(stall)
+    }
+
+    fn control_out(
+        &mut self,
+        setup: ControlSetup,
+        data: &[u8],
+        _timeout: Duration,
+    ) -> Result<usize, UsbError> {
+        let mut s = self.lock()?;
+        Self::stall_if_injected(&mut s)?;
+        s.core.control_out(setup.request, data, monotonic_ns()).map_err(stall)?;
+        Ok(data.len())
+    }
+
+    fn bulk_in(
+        &mut self,
+        endpoint: u8,
+        buf: &mut [u8],
+        timeout: Duration,
+    ) -> Result<usize, UsbError> {
+        if endpoint != BULK_IN_EP {
+            return Err(UsbError::new(
+                ErrorKind::Other,
+                format!("no IN endpoint 0x{endpoint:02x}"),
+            ));
+        }
+        let deadline = monotonic_ns() + timeout.as_nanos() as u64;
+        loop {
+            let wait_until = {
+                let mut s = self.lock()?;
+                if s.zlp_pending {
+                    s.zlp_pending = false;
+                    return Ok(0);
+                }
+                if s.faults.front() == Some(&Fault::Timeout) {
+                    s.faults.pop_front();
+                    return Err(UsbError::new(
+                        ErrorKind::Timeout,
+                        "bulk read timed out (injected)",
+                    ));
+                }
+                match s.core.poll(monotonic_ns()) {
+                    Poll::Ready => return Ok(Self::serve(&mut s, buf)),
+                    Poll::WaitUntil(t) => t,
+                    Poll::Idle => deadline,
+                }
+            };
+            if wait_until >= deadline {
+                sleep_until_ns(deadline);
+                return Err(UsbError::new(ErrorKind::Timeout, "bulk read timed out"));
+            }
+            sleep_until_ns(wait_until);
+        }
+    }
+
+    fn reopen(&mut self) -> Result<(), UsbError> {
+        let s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if !s.plugged {
+            return Err(UsbError::new(ErrorKind::Disconnected, "mock device is unplugged"));
+        }
+        self.generation = s.generation;
+        Ok(())
+    }
+
+    fn describe(&self) -> String {
+        "in-process mock USB device".into()
+    }
+}
+
+impl MockUsbDevice {
+    /// Copies the current transfer into `buf`, applying any fault that targets it.
+    fn serve(s: &mut Shared, buf: &mut [u8]) -> usize {
+        let Some((kind, sent)) = s.core.current() else { return 0 };
+        let mut end_after: Option<usize> = None;
+        if sent == 0 {
+            match (kind, s.faults.front().copied()) {
+                (TransferKind::Header, Some(Fault::CorruptHeaderMagic)) => {
+                    s.faults.pop_front();
+                    s.core.pending_mut()[0] ^= 0xff;
+                }
+                (TransferKind::Header, Some(Fault::OversizeHeader { len })) => {
+                    s.faults.pop_front();
+                    let h = s.core.pending_mut();
+                    h[12..16].copy_from_slice(&len.to_le_bytes());
+                    let crc = crc32fast::hash(&h[..60]);
+                    h[60..64].copy_from_slice(&crc.to_le_bytes());
+                }
+                (TransferKind::Payload, Some(Fault::CorruptPayload)) => {
+                    s.faults.pop_front();
+                    let p = s.core.pending_mut();
+                    let mid = p.len() / 2;
+                    p[mid] ^= 0x5a;
+                }
+                (TransferKind::Payload, Some(Fault::TruncatePayload { keep })) => {
+                    s.faults.pop_front();
+                    end_after = Some(keep);
+                }
+                _ => {}
+            }
+        }
+        let pending = s.core.pending();
+        let available =
+            end_after.map_or(pending.len(), |k| k.saturating_sub(sent).min(pending.len()));
+        let n = available.min(buf.len());
+        buf[..n].copy_from_slice(&pending[..n]);
+        let short_end = end_after.is_some() && n == available;
+        let complete = s.core.consume(n, short_end);
+        // A transfer that ends exactly at the end of a full buffer, on a packet boundary, is
+        // terminated by a zero-length packet that the next read sees.
+        let total = match kind {
+            TransferKind::Header => FrameHeader::LEN,
+            TransferKind::Payload => sent + n,
+        };
+        if complete && !short_end && n == buf.len() && total % MAX_PACKET == 0 {
+            s.zlp_pending = true;
+        }
+        n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PixelFormat;
+    use crate::usb::device::Pacing;
+    use crate::usb::protocol::{REQUEST_TYPE_OUT, Request, StreamSetup};
+
+    fn device() -> MockUsbDevice {
+        let mut s = DeviceSettings::new(fovea_scene::SceneConfig::default());
+        s.pacing = Pacing::FreeRunning;
+        MockUsbDevice::new(s).unwrap()
+    }
+
+    fn out(req: Request) -> ControlSetup {
+        ControlSetup { request_type: REQUEST_TYPE_OUT, request: req as u8, value: 0, index: 0 }
+    }
+
+    fn start(d: &mut MockUsbDevice) {
+        let setup = StreamSetup {
+            ffov_width: 32,
+            ffov_height: 16,
+            roi_width: 480,
+            roi_height: 270,
+            roi_output_width: 480,
+            roi_output_height: 270,
+            fps_milli: 30_000,
+            format: PixelFormat::Grey8,
+        };
+        let t = Duration::from_millis(100);
+        d.control_out(out(Request::SetStreams), &setup.encode(), t).unwrap();
+        d.control_out(out(Request::Start), &[], t).unwrap();
+    }
+
+    #[test]
+    fn reads_follow_libusb_semantics() {
+        let mut d = device();
+        start(&mut d);
+        let t = Duration::from_millis(100);
+        let mut hdr = [0u8; 64];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap(), 64);
+        let h = FrameHeader::decode(&hdr, 1 << 20).unwrap();
+        assert_eq!(h.payload_len, 512);
+        // Payload 512 bytes = one packet exactly: read in two parts, then a ZLP.
+        let mut part = [0u8; 300];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut part, t).unwrap(), 300);
+        let mut rest = [0u8; 212];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut rest, t).unwrap(), 212);
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut rest, t).unwrap(), 0, "zero-length packet");
+        // A buffer larger than the transfer gets just the transfer.
+        let mut big = [0u8; 200];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut big, t).unwrap(), 64);
+        assert!(d.bulk_in(0x82, &mut big, t).is_err());
+    }
+
+    #[test]
+    fn faults_are_injected_once() {
+        let mut d = device();
+        let h = d.handle();
+        start(&mut d);
+        let t = Duration::from_millis(100);
+        h.inject(Fault::Timeout);
+        let mut hdr = [0u8; 64];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap_err().kind, ErrorKind::Timeout);
+        h.inject(Fault::TruncatePayload { keep: 100 });
+        d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap();
+        let mut payload = vec![0u8; 512];
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut payload, t).unwrap(), 100);
+        assert_eq!(h.pending_faults(), 0);
+        // The next transfer is a fresh header.
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap(), 64);
+        assert!(FrameHeader::decode(&hdr, 1 << 20).is_ok());
+    }
+
+    #[test]
+    fn unplug_and_replug() {
+        let mut d = device();
+        let h = d.handle();
+        start(&mut d);
+        let t = Duration::from_millis(50);
+        let mut hdr = [0u8; 64];
+        h.unplug();
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap_err().kind, ErrorKind::Disconnected);
+        assert_eq!(d.reopen().unwrap_err().kind, ErrorKind::Disconnected);
+        h.replug();
+        // The old handle stays dead until re-opened; the device came back unconfigured.
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap_err().kind, ErrorKind::Disconnected);
+        d.reopen().unwrap();
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap_err().kind, ErrorKind::Timeout);
+        start(&mut d);
+        assert_eq!(d.bulk_in(BULK_IN_EP, &mut hdr, t).unwrap(), 64);
+    }
+}
