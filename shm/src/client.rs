@@ -1,0 +1,627 @@
+//! Publishers for the daemon and subscribers for clients, over iceoryx2 `ipc` services.
+//!
+//! Every port pairs a publish-subscribe service with an event service of the same name: a
+//! publisher notifies after each send, and a subscriber sleeps on its listener (directly, or in
+//! a caller's `WaitSet`) instead of polling. All types here hold `ipc::Service` ports, which are
+//! not `Send`: create them on the thread that uses them.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::error::ShmError;
+use crate::services::{CameraName, Qos, Topic, service_name};
+use crate::wire::{FrameHeader, RoiPlan, Stats};
+
+/// Where iceoryx2 keeps its resources.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ShmConfig {
+    /// An iceoryx2 TOML file (root path, prefix). `None`: iceoryx2's own lookup
+    /// (`./config/iceoryx2.toml`, `~/.config/iceoryx2/iceoryx2.toml`, `/etc/iceoryx2/iceoryx2.toml`,
+    /// then built-in defaults).
+    pub iceoryx2_config: Option<PathBuf>,
+}
+
+impl ShmConfig {
+    /// A config that reads `path`.
+    pub fn from_file(path: impl Into<PathBuf>) -> Self {
+        Self { iceoryx2_config: Some(path.into()) }
+    }
+
+    /// Loads the iceoryx2 configuration.
+    ///
+    /// # Errors
+    /// [`ShmError::Config`] when the file is missing, unreadable or invalid.
+    pub fn load(&self) -> Result<Config, ShmError> {
+        let Some(path) = &self.iceoryx2_config else { return Ok(Config::global_config().clone()) };
+        load_config(path)
+    }
+}
+
+fn load_config(path: &Path) -> Result<Config, ShmError> {
+    let err = |reason: String| ShmError::Config { path: path.display().to_string(), reason };
+    let text = path.to_str().ok_or_else(|| err("path is not UTF-8".into()))?;
+    let file = FilePath::new(text.as_bytes()).map_err(|e| err(format!("invalid path: {e:?}")))?;
+    Config::from_file(&file).map_err(|e| err(format!("{e:?}")))
+}
+
+/// An iceoryx2 node: the per-thread handle from which ports are made.
+#[derive(Debug)]
+pub struct Shm {
+    node: Node<ipc::Service>,
+    config: Config,
+}
+
+fn svc_name(name: &str) -> Result<ServiceName, ShmError> {
+    ServiceName::new(name).map_err(|e| ShmError::Service {
+        service: name.to_owned(),
+        op: "name",
+        reason: format!("{e:?}"),
+    })
+}
+
+impl Shm {
+    /// Creates a node named `name`. Signals are left to the caller (iceoryx2's own SIGINT and
+    /// SIGTERM handling is disabled), so one owner decides how the process stops.
+    ///
+    /// # Errors
+    /// [`ShmError::Config`] or [`ShmError::Node`].
+    pub fn new(name: &str, config: &ShmConfig) -> Result<Self, ShmError> {
+        let cfg = config.load()?;
+        let node_err = |reason: String| ShmError::Node { name: name.to_owned(), reason };
+        let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| node_err(format!("{e:?}")))?;
+        Ok(Self { node, config: cfg })
+    }
+
+    /// The iceoryx2 configuration in use.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    fn event(
+        &self,
+        name: &str,
+        create_for: Option<usize>,
+    ) -> Result<EventFactory<ipc::Service>, ShmError> {
+        let sname = svc_name(name)?;
+        let builder = self.node.service_builder(&sname).event();
+        let r = match create_for {
+            Some(listeners) => builder
+                .max_listeners(listeners + 4)
+                .max_notifiers(4)
+                .max_nodes(listeners + 8)
+                .open_or_create()
+                .map_err(|e| format!("{e:?}")),
+            None => builder.open().map_err(|e| format!("{e:?}")),
+        };
+        r.map_err(|reason| {
+            if reason.contains("DoesNotExist") {
+                ShmError::NotFound { service: name.to_owned() }
+            } else {
+                ShmError::Service { service: name.to_owned(), op: "event", reason }
+            }
+        })
+    }
+
+    /// The frame publisher of `stream` ([`Topic::Ffov`] or [`Topic::Roi`]) for `camera`,
+    /// with samples of exactly `max_len` payload bytes preallocated.
+    ///
+    /// # Errors
+    /// [`ShmError`] when the service cannot be created (for example another daemon publishes
+    /// it) or the memory cannot be allocated.
+    pub fn frame_publisher(
+        &self,
+        camera: &CameraName,
+        stream: Topic,
+        qos: Qos,
+        max_len: usize,
+    ) -> Result<FramePublisher, ShmError> {
+        let name = service_name(camera, stream);
+        let err = |op, reason: String| ShmError::Service { service: name.clone(), op, reason };
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<FrameHeader>()
+            .max_publishers(1)
+            .max_subscribers(qos.max_subscribers)
+            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_borrowed_samples(qos.borrowed)
+            .history_size(qos.history)
+            .enable_safe_overflow(true)
+            .max_nodes(qos.max_subscribers + 4)
+            .open_or_create()
+            .map_err(|e| err("create", format!("{e:?}")))?;
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(max_len)
+            .allocation_strategy(AllocationStrategy::Static)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err(&name, "publisher", e))?;
+        let event = self.event(&name, Some(qos.max_subscribers))?;
+        let notifier =
+            event.notifier_builder().create().map_err(|e| port_err(&name, "notifier", e))?;
+        Ok(FramePublisher { publisher, notifier, _service: service, _event: event, name, max_len })
+    }
+
+    /// A subscriber to `camera`'s `stream` frames.
+    ///
+    /// # Errors
+    /// [`ShmError::NotFound`] when no daemon publishes it; other [`ShmError`]s when the service
+    /// is incompatible (another wire version or iceoryx2 release) or full.
+    pub fn frame_subscriber(
+        &self,
+        camera: &CameraName,
+        stream: Topic,
+    ) -> Result<FrameSubscriber, ShmError> {
+        let name = service_name(camera, stream);
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<FrameHeader>()
+            .open()
+            .map_err(|e| open_err(&name, e))?;
+        let subscriber =
+            service.subscriber_builder().create().map_err(|e| port_err(&name, "subscriber", e))?;
+        let event = self.event(&name, None)?;
+        let listener =
+            event.listener_builder().create().map_err(|e| port_err(&name, "listener", e))?;
+        Ok(FrameSubscriber { subscriber, listener, service, _event: event, name })
+    }
+
+    /// The plan publisher for `camera`.
+    ///
+    /// # Errors
+    /// As [`frame_publisher`](Self::frame_publisher).
+    pub fn plan_publisher(&self, camera: &CameraName, qos: Qos) -> Result<PlanPublisher, ShmError> {
+        let name = service_name(camera, Topic::Plan);
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<RoiPlan>()
+            .max_publishers(1)
+            .max_subscribers(qos.max_subscribers)
+            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_borrowed_samples(qos.borrowed)
+            .history_size(qos.history)
+            .enable_safe_overflow(true)
+            .max_nodes(qos.max_subscribers + 4)
+            .open_or_create()
+            .map_err(|e| ShmError::Service {
+                service: name.clone(),
+                op: "create",
+                reason: format!("{e:?}"),
+            })?;
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err(&name, "publisher", e))?;
+        let event = self.event(&name, Some(qos.max_subscribers))?;
+        let notifier =
+            event.notifier_builder().create().map_err(|e| port_err(&name, "notifier", e))?;
+        Ok(PlanPublisher { publisher, notifier, _service: service, _event: event, name })
+    }
+
+    /// A subscriber to `camera`'s plans.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn plan_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<RoiPlan>, ShmError> {
+        let name = service_name(camera, Topic::Plan);
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<RoiPlan>()
+            .open()
+            .map_err(|e| open_err(&name, e))?;
+        self.message_subscriber(name, service)
+    }
+
+    /// The statistics publisher for `camera`.
+    ///
+    /// # Errors
+    /// As [`frame_publisher`](Self::frame_publisher).
+    pub fn stats_publisher(
+        &self,
+        camera: &CameraName,
+        qos: Qos,
+    ) -> Result<StatsPublisher, ShmError> {
+        let name = service_name(camera, Topic::Stats);
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<Stats>()
+            .max_publishers(1)
+            .max_subscribers(qos.max_subscribers)
+            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_borrowed_samples(qos.borrowed)
+            .history_size(qos.history)
+            .enable_safe_overflow(true)
+            .max_nodes(qos.max_subscribers + 4)
+            .open_or_create()
+            .map_err(|e| ShmError::Service {
+                service: name.clone(),
+                op: "create",
+                reason: format!("{e:?}"),
+            })?;
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err(&name, "publisher", e))?;
+        let event = self.event(&name, Some(qos.max_subscribers))?;
+        let notifier =
+            event.notifier_builder().create().map_err(|e| port_err(&name, "notifier", e))?;
+        Ok(StatsPublisher { publisher, notifier, _service: service, _event: event, name })
+    }
+
+    /// A subscriber to `camera`'s statistics.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn stats_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<Stats>, ShmError> {
+        let name = service_name(camera, Topic::Stats);
+        let service = self
+            .node
+            .service_builder(&svc_name(&name)?)
+            .publish_subscribe::<Stats>()
+            .open()
+            .map_err(|e| open_err(&name, e))?;
+        self.message_subscriber(name, service)
+    }
+
+    fn message_subscriber<T: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        name: String,
+        service: PubSubFactory<ipc::Service, T, ()>,
+    ) -> Result<MessageSubscriber<T>, ShmError> {
+        let subscriber =
+            service.subscriber_builder().create().map_err(|e| port_err(&name, "subscriber", e))?;
+        let event = self.event(&name, None)?;
+        let listener =
+            event.listener_builder().create().map_err(|e| port_err(&name, "listener", e))?;
+        Ok(MessageSubscriber { subscriber, listener, _service: service, _event: event, name })
+    }
+}
+
+fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> ShmError {
+    ShmError::Port { service: service.to_owned(), port, reason: format!("{e:?}") }
+}
+
+fn open_err(service: &str, e: impl core::fmt::Debug) -> ShmError {
+    let reason = format!("{e:?}");
+    if reason.contains("DoesNotExist") {
+        ShmError::NotFound { service: service.to_owned() }
+    } else {
+        ShmError::Service { service: service.to_owned(), op: "open", reason }
+    }
+}
+
+fn transfer_err(service: &str, op: &'static str, e: impl core::fmt::Debug) -> ShmError {
+    ShmError::Transfer { service: service.to_owned(), op, reason: format!("{e:?}") }
+}
+
+/// Sleeps on `listener` until an event or `timeout`, then drains the listener so the next wait
+/// sleeps again.
+fn wait_event(
+    listener: &Listener<ipc::Service>,
+    name: &str,
+    timeout: Duration,
+) -> Result<(), ShmError> {
+    listener.timed_wait(|_| {}, timeout).map_err(|e| transfer_err(name, "wait", e))?;
+    listener.try_wait(|_| {}).map_err(|e| transfer_err(name, "wait", e))?;
+    Ok(())
+}
+
+/// A type as iceoryx2 records it in a service's static configuration.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TypeInfo {
+    /// Type name (must match byte for byte across languages).
+    pub name: String,
+    /// Size in bytes.
+    pub size: usize,
+    /// Alignment in bytes.
+    pub alignment: usize,
+}
+
+/// Publishes one stream's frames: loan, fill in place, send (and notify).
+#[derive(Debug)]
+pub struct FramePublisher {
+    publisher: Publisher<ipc::Service, [u8], FrameHeader>,
+    notifier: Notifier<ipc::Service>,
+    _service: PubSubFactory<ipc::Service, [u8], FrameHeader>,
+    _event: EventFactory<ipc::Service>,
+    name: String,
+    max_len: usize,
+}
+
+impl FramePublisher {
+    /// Loans a sample of `len` payload bytes from shared memory. The payload starts zeroed and
+    /// the header at its default; write both, then [`FrameLoan::send`].
+    ///
+    /// # Errors
+    /// [`ShmError::TooLarge`] beyond the size the publisher was made for, or
+    /// [`ShmError::Transfer`] when no sample is free.
+    pub fn loan(&self, len: usize) -> Result<FrameLoan<'_>, ShmError> {
+        if len > self.max_len {
+            return Err(ShmError::TooLarge { service: self.name.clone(), len, max: self.max_len });
+        }
+        let sample =
+            self.publisher.loan_slice(len).map_err(|e| transfer_err(&self.name, "loan", e))?;
+        Ok(FrameLoan { sample, publisher: self })
+    }
+
+    /// Connects subscribers that joined since the last send and hands them the history
+    /// (sends do this implicitly; call it when sends are rare).
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn update_connections(&self) -> Result<(), ShmError> {
+        self.publisher.update_connections().map_err(|e| transfer_err(&self.name, "connect", e))
+    }
+
+    /// Largest payload per sample.
+    pub fn max_len(&self) -> usize {
+        self.max_len
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// A loaned frame sample, written in place.
+#[derive(Debug)]
+pub struct FrameLoan<'a> {
+    sample: SampleMut<ipc::Service, [u8], FrameHeader>,
+    publisher: &'a FramePublisher,
+}
+
+impl FrameLoan<'_> {
+    /// The header, in shared memory.
+    pub fn header_mut(&mut self) -> &mut FrameHeader {
+        self.sample.user_header_mut()
+    }
+
+    /// The pixels, in shared memory.
+    pub fn payload_mut(&mut self) -> &mut [u8] {
+        self.sample.payload_mut()
+    }
+
+    /// Sends the sample to every subscriber and wakes their listeners. Returns how many
+    /// subscribers it was delivered to.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn send(self) -> Result<usize, ShmError> {
+        let p = self.publisher;
+        let n = self.sample.send().map_err(|e| transfer_err(&p.name, "send", e))?;
+        p.notifier.notify().map_err(|e| transfer_err(&p.name, "notify", e))?;
+        Ok(n)
+    }
+}
+
+/// A received frame: header and pixels, straight out of shared memory. Dropping it returns
+/// the sample to the publisher.
+#[derive(Debug)]
+pub struct Frame {
+    sample: Sample<ipc::Service, [u8], FrameHeader>,
+}
+
+impl Frame {
+    /// The header.
+    pub fn header(&self) -> &FrameHeader {
+        self.sample.user_header()
+    }
+
+    /// The pixels: `height` rows of `stride` bytes.
+    pub fn pixels(&self) -> &[u8] {
+        self.sample.payload()
+    }
+
+    /// Header and pixels together.
+    pub fn parts(&self) -> (&FrameHeader, &[u8]) {
+        (self.sample.user_header(), self.sample.payload())
+    }
+}
+
+/// Receives one stream's frames.
+#[derive(Debug)]
+pub struct FrameSubscriber {
+    subscriber: Subscriber<ipc::Service, [u8], FrameHeader>,
+    listener: Listener<ipc::Service>,
+    service: PubSubFactory<ipc::Service, [u8], FrameHeader>,
+    _event: EventFactory<ipc::Service>,
+    name: String,
+}
+
+impl FrameSubscriber {
+    /// The oldest queued frame, without waiting.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn try_next(&self) -> Result<Option<Frame>, ShmError> {
+        let s = self.subscriber.receive().map_err(|e| transfer_err(&self.name, "receive", e))?;
+        Ok(s.map(|sample| Frame { sample }))
+    }
+
+    /// The next frame: a queued one at once, otherwise sleeps (no polling) until the publisher
+    /// notifies or `timeout` passes (`Ok(None)`).
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn next(&self, timeout: Duration) -> Result<Option<Frame>, ShmError> {
+        if let Some(f) = self.try_next()? {
+            return Ok(Some(f));
+        }
+        wait_event(&self.listener, &self.name, timeout)?;
+        self.try_next()
+    }
+
+    /// The newest frame, discarding older queued ones; waits like [`next`](Self::next) when
+    /// none is queued. Returns the frame and how many older ones were skipped.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn latest(&self, timeout: Duration) -> Result<Option<(Frame, usize)>, ShmError> {
+        let Some(mut frame) = self.next(timeout)? else { return Ok(None) };
+        let mut skipped = 0;
+        while let Some(newer) = self.try_next()? {
+            frame = newer;
+            skipped += 1;
+        }
+        Ok(Some((frame, skipped)))
+    }
+
+    /// The listener, to attach to a caller's `WaitSet` (drain it with `try_wait` on wake-up).
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// The type names, sizes and alignments the service was created with, as iceoryx2
+    /// compares them: `(user header, payload element)`.
+    pub fn wire_types(&self) -> (TypeInfo, TypeInfo) {
+        let d = self.service.static_config().message_type_details();
+        let info = |t: &iceoryx2::service::static_config::message_type_details::TypeDetail| {
+            TypeInfo { name: t.type_name().to_string(), size: t.size(), alignment: t.alignment() }
+        };
+        (info(&d.user_header), info(&d.payload))
+    }
+
+    /// Number of publishers connected to the service right now.
+    pub fn publishers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// Publishes ROI plans.
+#[derive(Debug)]
+pub struct PlanPublisher {
+    publisher: Publisher<ipc::Service, RoiPlan, ()>,
+    notifier: Notifier<ipc::Service>,
+    _service: PubSubFactory<ipc::Service, RoiPlan, ()>,
+    _event: EventFactory<ipc::Service>,
+    name: String,
+}
+
+impl PlanPublisher {
+    /// Connects subscribers that joined since the last plan and hands them the last plans.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn update_connections(&self) -> Result<(), ShmError> {
+        self.publisher.update_connections().map_err(|e| transfer_err(&self.name, "connect", e))
+    }
+
+    /// Fills a plan in place in shared memory with `fill`, sends it and notifies.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn publish(&self, fill: impl FnOnce(&mut RoiPlan)) -> Result<usize, ShmError> {
+        let mut sample = self.publisher.loan().map_err(|e| transfer_err(&self.name, "loan", e))?;
+        fill(sample.payload_mut());
+        let n = sample.send().map_err(|e| transfer_err(&self.name, "send", e))?;
+        self.notifier.notify().map_err(|e| transfer_err(&self.name, "notify", e))?;
+        Ok(n)
+    }
+}
+
+/// Publishes statistics.
+#[derive(Debug)]
+pub struct StatsPublisher {
+    publisher: Publisher<ipc::Service, Stats, ()>,
+    notifier: Notifier<ipc::Service>,
+    _service: PubSubFactory<ipc::Service, Stats, ()>,
+    _event: EventFactory<ipc::Service>,
+    name: String,
+}
+
+impl StatsPublisher {
+    /// Connects subscribers that joined since the last message and hands them the last one.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn update_connections(&self) -> Result<(), ShmError> {
+        self.publisher.update_connections().map_err(|e| transfer_err(&self.name, "connect", e))
+    }
+
+    /// Sends `stats` and notifies.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn publish(&self, stats: &Stats) -> Result<usize, ShmError> {
+        let n =
+            self.publisher.send_copy(*stats).map_err(|e| transfer_err(&self.name, "send", e))?;
+        self.notifier.notify().map_err(|e| transfer_err(&self.name, "notify", e))?;
+        Ok(n)
+    }
+}
+
+/// Receives fixed-size messages (plans, statistics).
+#[derive(Debug)]
+pub struct MessageSubscriber<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Listener<ipc::Service>,
+    _service: PubSubFactory<ipc::Service, T, ()>,
+    _event: EventFactory<ipc::Service>,
+    name: String,
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> MessageSubscriber<T> {
+    /// The oldest queued message, copied out, without waiting.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn try_next(&self) -> Result<Option<T>, ShmError> {
+        let s = self.subscriber.receive().map_err(|e| transfer_err(&self.name, "receive", e))?;
+        Ok(s.map(|sample| *sample.payload()))
+    }
+
+    /// The next message, sleeping up to `timeout` for one.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn next(&self, timeout: Duration) -> Result<Option<T>, ShmError> {
+        if let Some(m) = self.try_next()? {
+            return Ok(Some(m));
+        }
+        wait_event(&self.listener, &self.name, timeout)?;
+        self.try_next()
+    }
+
+    /// The listener, for a caller's `WaitSet`.
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}

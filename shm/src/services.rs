@@ -1,0 +1,144 @@
+//! Service names and quality of service: the only place that names an iceoryx2 service.
+
+use crate::error::ShmError;
+
+/// Root of every fovea service name.
+pub const ROOT: &str = "fovea";
+
+/// The four streams a camera publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// Full-field-of-view frames (`[u8]` + `fovea.FrameHeader.v1`).
+    Ffov,
+    /// Region-of-interest frames (`[u8]` + `fovea.FrameHeader.v1`).
+    Roi,
+    /// ROI plans (`fovea.RoiPlan.v1`).
+    Plan,
+    /// Daemon statistics (`fovea.Stats.v1`).
+    Stats,
+}
+
+impl Topic {
+    /// Every topic.
+    pub const ALL: [Topic; 4] = [Topic::Ffov, Topic::Roi, Topic::Plan, Topic::Stats];
+
+    /// Last component of the service name.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            Topic::Ffov => "ffov",
+            Topic::Roi => "roi",
+            Topic::Plan => "plan",
+            Topic::Stats => "stats",
+        }
+    }
+
+    /// The topic a service-name suffix names.
+    pub fn from_suffix(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.suffix() == s)
+    }
+}
+
+/// A validated camera name: 1–31 bytes of `A–Z a–z 0–9 _ -`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct CameraName(String);
+
+impl CameraName {
+    /// Validates a camera name.
+    ///
+    /// # Errors
+    /// [`ShmError::CameraName`] when it is empty, longer than 31 bytes or has other characters.
+    pub fn new(name: &str) -> Result<Self, ShmError> {
+        let ok = !name.is_empty()
+            && name.len() < crate::wire::CAMERA_NAME_LEN
+            && name.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'_' || c == b'-');
+        if ok { Ok(Self(name.to_owned())) } else { Err(ShmError::CameraName(name.to_owned())) }
+    }
+
+    /// The name.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for CameraName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The service name of `topic` for `camera`: `fovea/<camera>/<topic>`. The publish-subscribe
+/// service and its paired event service share the name.
+pub fn service_name(camera: &CameraName, topic: Topic) -> String {
+    format!("{ROOT}/{camera}/{}", topic.suffix())
+}
+
+/// Splits a service name into camera and topic, if it is a fovea service.
+pub fn parse_service_name(name: &str) -> Option<(String, Topic)> {
+    let mut parts = name.split('/');
+    let (root, camera, topic) = (parts.next()?, parts.next()?, parts.next()?);
+    if root != ROOT || parts.next().is_some() || CameraName::new(camera).is_err() {
+        return None;
+    }
+    Some((camera.to_owned(), Topic::from_suffix(topic)?))
+}
+
+/// Quality of service of a publish-subscribe service, as the daemon creates it. Clients open
+/// services without QoS requirements and get these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Most subscribers at once.
+    pub max_subscribers: usize,
+    /// Queue depth per subscriber; when full, the newest sample replaces the oldest.
+    pub buffer: usize,
+    /// Samples a subscriber may hold at once.
+    pub borrowed: usize,
+    /// Samples replayed to a subscriber that connects late.
+    pub history: usize,
+}
+
+impl Qos {
+    /// Frames: latest-wins, two deep, the newest frame replayed to late joiners.
+    pub const fn frames(max_subscribers: usize) -> Self {
+        Self { max_subscribers, buffer: 2, borrowed: 2, history: 1 }
+    }
+
+    /// Plans: eight deep, the last four replayed (a late joiner learns the plans that
+    /// commanded the frames it is about to see).
+    pub const fn plans(max_subscribers: usize) -> Self {
+        Self { max_subscribers, buffer: 8, borrowed: 2, history: 4 }
+    }
+
+    /// Statistics: the last message replayed.
+    pub const fn stats(max_subscribers: usize) -> Self {
+        Self { max_subscribers, buffer: 2, borrowed: 1, history: 1 }
+    }
+
+    /// Chunks iceoryx2 preallocates per publisher:
+    /// `subscribers × (buffer + borrowed) + history + loaned`.
+    pub const fn chunks(&self, loaned: usize) -> usize {
+        self.max_subscribers * (self.buffer + self.borrowed) + self.history + loaned
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names() {
+        let cam = CameraName::new("mock0").unwrap();
+        assert_eq!(service_name(&cam, Topic::Roi), "fovea/mock0/roi");
+        assert_eq!(parse_service_name("fovea/mock0/plan"), Some(("mock0".into(), Topic::Plan)));
+        assert_eq!(parse_service_name("fovea/mock0/other"), None);
+        assert_eq!(parse_service_name("other/mock0/roi"), None);
+        assert_eq!(parse_service_name("fovea/mock0/roi/x"), None);
+        for bad in ["", "has space", "sl/ash", &"x".repeat(32), "é"] {
+            assert!(CameraName::new(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn chunk_formula() {
+        assert_eq!(Qos::frames(8).chunks(1), 34);
+    }
+}

@@ -1,0 +1,356 @@
+//! The types that cross process boundaries, laid out for any language.
+//!
+//! Every type is `#[repr(C)]`, has no implicit padding (explicit reserved fields fill every
+//! gap), and carries an explicit, versioned iceoryx2 type name. The layouts are frozen by the
+//! compile-time assertions at the bottom of this file and documented field by field in
+//! `docs/wire-format.md`.
+//!
+//! **Version rule.** A type's name ends in `.vN`. Reserved fields are zero when written and
+//! ignored when read; a new field may take reserved space without a new name if zero keeps
+//! meaning "absent". Any other change (a field moved, resized, removed or given a new meaning,
+//! or the size changed) takes a new name `.vN+1`, which iceoryx2 then refuses to match with the
+//! old one (`IncompatibleTypes`), so mismatched clients fail at `open`, never by misreading.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Longest camera name, in bytes (the name field holds it NUL-padded).
+pub const CAMERA_NAME_LEN: usize = 32;
+/// Most entries one [`RoiPlan`] can carry.
+pub const MAX_PLAN_ENTRIES: usize = 256;
+
+/// Stream code of the full field of view in [`FrameHeader::stream`].
+pub const STREAM_FFOV: u32 = 1;
+/// Stream code of the region of interest in [`FrameHeader::stream`].
+pub const STREAM_ROI: u32 = 2;
+
+/// Frame flags ([`FrameHeader::flags`]); the same bits as `fovea_drivers::flags`.
+pub mod frame_flags {
+    /// No plan entry named this frame; the previous ROI was held.
+    pub const ROI_HELD: u32 = 1 << 0;
+    /// No plan applied yet: the sensor's default (centred) ROI.
+    pub const ROI_DEFAULT: u32 = 1 << 1;
+    /// First frame after the driver reconnected to the device.
+    pub const RECONNECTED: u32 = 1 << 2;
+    /// The ROI was cropped by the sensor or driver hardware.
+    pub const CROP_HARDWARE: u32 = 1 << 3;
+    /// The ROI was cropped in software from a full-resolution frame.
+    pub const CROP_SOFTWARE: u32 = 1 << 4;
+}
+
+/// A rectangle in sensor pixel coordinates.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Hash, ZeroCopySend)]
+#[type_name("fovea.Rect.v1")]
+pub struct WireRect {
+    /// Left edge.
+    pub x: u32,
+    /// Top edge.
+    pub y: u32,
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+}
+
+/// The user header of every frame sample on `fovea/<camera>/ffov` and `fovea/<camera>/roi`;
+/// the payload is the pixels (`[u8]`, `height` rows of `stride` bytes).
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.FrameHeader.v1")]
+pub struct FrameHeader {
+    /// Camera name, UTF-8, NUL-padded.
+    pub camera_name: [u8; CAMERA_NAME_LEN],
+    /// Numeric camera id from the daemon's configuration.
+    pub camera_id: u32,
+    /// [`STREAM_FFOV`] or [`STREAM_ROI`].
+    pub stream: u32,
+    /// Frame sequence; the FFoV and ROI of one sensor frame share it; it only increases.
+    pub sequence: u64,
+    /// Capture time, CLOCK_MONOTONIC nanoseconds.
+    pub capture_timestamp_ns: u64,
+    /// When the daemon sent the sample, CLOCK_MONOTONIC nanoseconds.
+    pub publish_timestamp_ns: u64,
+    /// Full sensor width in pixels.
+    pub sensor_width: u32,
+    /// Full sensor height in pixels.
+    pub sensor_height: u32,
+    /// Sensor window actually read out for this frame (the whole sensor for the FFoV; the ROI
+    /// actually applied for the ROI stream).
+    pub roi: WireRect,
+    /// Output width in pixels.
+    pub width: u32,
+    /// Output height in pixels.
+    pub height: u32,
+    /// Bytes per output row.
+    pub stride: u32,
+    /// V4L2 FourCC of the pixel format (`RGB3`, `GREY`).
+    pub pixel_format: u32,
+    /// Output pixels per sensor pixel along x (`width / roi.width`).
+    pub scale: f32,
+    /// Pixels of this frame as a fraction of the sensor's pixels.
+    pub budget_fraction: f32,
+    /// Id of the ROI plan that commanded this window (0: none).
+    pub plan_id: u64,
+    /// Sequence of the frame that plan was computed from (0 when `plan_id` is 0).
+    pub plan_source_sequence: u64,
+    /// The driver's own frame counter (differs from `sequence` after a reconnect).
+    pub driver_sequence: u64,
+    /// [`frame_flags`] bits.
+    pub flags: u32,
+    /// Zero.
+    pub reserved0: u32,
+    /// Zero.
+    pub reserved: [u64; 6],
+}
+
+impl FrameHeader {
+    /// The camera name as a string (empty if not UTF-8).
+    pub fn camera(&self) -> &str {
+        name_str(&self.camera_name)
+    }
+
+    /// Sets the camera name (truncated to 31 bytes).
+    pub fn set_camera(&mut self, name: &str) {
+        set_name(&mut self.camera_name, name);
+    }
+
+    /// Control delay in frames: how many frames after the frame its plan was computed from this
+    /// frame was captured. `None` without a plan.
+    pub fn control_delay_frames(&self) -> Option<u64> {
+        (self.plan_id != 0).then(|| self.sequence.saturating_sub(self.plan_source_sequence))
+    }
+}
+
+fn name_str(b: &[u8]) -> &str {
+    let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    core::str::from_utf8(&b[..end]).unwrap_or("")
+}
+
+fn set_name(b: &mut [u8; CAMERA_NAME_LEN], name: &str) {
+    let mut n = name.len().min(CAMERA_NAME_LEN - 1);
+    while !name.is_char_boundary(n) {
+        n -= 1;
+    }
+    b.fill(0);
+    b[..n].copy_from_slice(&name.as_bytes()[..n]);
+}
+
+/// One entry of an ROI plan: the window to read out at frame `target_sequence`.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.PlanEntry.v1")]
+pub struct PlanEntry {
+    /// Frame the window applies to.
+    pub target_sequence: u64,
+    /// Window in sensor pixels.
+    pub rect: WireRect,
+    /// Object the policy selected for this frame (0: none).
+    pub object_id: u32,
+    /// Policy confidence or probability of the selection (0 when not applicable).
+    pub score: f32,
+}
+
+impl PlanEntry {
+    const ZERO: PlanEntry = PlanEntry {
+        target_sequence: 0,
+        rect: WireRect { x: 0, y: 0, width: 0, height: 0 },
+        object_id: 0,
+        score: 0.0,
+    };
+}
+
+/// An ROI plan, the payload of `fovea/<camera>/plan`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.RoiPlan.v1")]
+pub struct RoiPlan {
+    /// Plan id, increasing, never 0.
+    pub plan_id: u64,
+    /// Sequence of the frame the plan was computed from.
+    pub source_sequence: u64,
+    /// When the plan was published, CLOCK_MONOTONIC nanoseconds.
+    pub created_timestamp_ns: u64,
+    /// Camera id.
+    pub camera_id: u32,
+    /// Valid entries in `entries`.
+    pub count: u32,
+    /// Policy that made the plan (see `docs/wire-format.md`).
+    pub policy: u32,
+    /// Zero.
+    pub flags: u32,
+    /// Zero.
+    pub reserved: [u64; 3],
+    /// `count` entries, strictly increasing in `target_sequence`.
+    pub entries: [PlanEntry; MAX_PLAN_ENTRIES],
+}
+
+impl Default for RoiPlan {
+    fn default() -> Self {
+        Self {
+            plan_id: 0,
+            source_sequence: 0,
+            created_timestamp_ns: 0,
+            camera_id: 0,
+            count: 0,
+            policy: 0,
+            flags: 0,
+            reserved: [0; 3],
+            entries: [PlanEntry::ZERO; MAX_PLAN_ENTRIES],
+        }
+    }
+}
+
+impl RoiPlan {
+    /// The valid entries.
+    pub fn entries(&self) -> &[PlanEntry] {
+        &self.entries[..(self.count as usize).min(MAX_PLAN_ENTRIES)]
+    }
+
+    /// The entry for frame `sequence`, if the plan has one.
+    pub fn entry_for(&self, sequence: u64) -> Option<&PlanEntry> {
+        self.entries().iter().find(|e| e.target_sequence == sequence)
+    }
+}
+
+/// Daemon state codes in [`Stats::state`].
+pub mod daemon_state {
+    /// Starting up.
+    pub const STARTING: u32 = 0;
+    /// Streaming.
+    pub const STREAMING: u32 = 1;
+    /// The sensor is disconnected; the daemon is trying to reconnect.
+    pub const RECONNECTING: u32 = 2;
+    /// Shutting down.
+    pub const STOPPING: u32 = 3;
+}
+
+/// Daemon statistics, the payload of `fovea/<camera>/stats`, published once per interval.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.Stats.v1")]
+pub struct Stats {
+    /// When the message was made, CLOCK_MONOTONIC nanoseconds.
+    pub timestamp_ns: u64,
+    /// Time since the daemon started.
+    pub uptime_ns: u64,
+    /// Camera id.
+    pub camera_id: u32,
+    /// [`daemon_state`] code.
+    pub state: u32,
+    /// Frames published per stream since start: `[ffov, roi]`.
+    pub frames: [u64; 2],
+    /// Frames per second per stream over the last interval: `[ffov, roi]`.
+    pub fps: [f32; 2],
+    /// Sensor frames lost (sequence gaps) since start.
+    pub dropped: u64,
+    /// Damaged frames discarded since start.
+    pub corrupt: u64,
+    /// Reads that timed out since start.
+    pub timeouts: u64,
+    /// Reconnections since start.
+    pub reconnects: u64,
+    /// Plans published since start.
+    pub plans: u64,
+    /// Last frame sequence published.
+    pub last_sequence: u64,
+    /// Capture→publish latency over the last interval, p50, ns.
+    pub publish_latency_p50_ns: u64,
+    /// Capture→publish latency over the last interval, p99, ns.
+    pub publish_latency_p99_ns: u64,
+    /// Samples that found no subscriber to deliver to, since start.
+    pub undelivered: u64,
+    /// Zero.
+    pub reserved: [u64; 6],
+}
+
+// Layout freeze: these fail to compile if a field moves. docs/wire-format.md lists the same.
+const _: () = {
+    use core::mem::{align_of, offset_of, size_of};
+    assert!(size_of::<WireRect>() == 16 && align_of::<WireRect>() == 4);
+    assert!(size_of::<FrameHeader>() == 192 && align_of::<FrameHeader>() == 8);
+    assert!(offset_of!(FrameHeader, camera_id) == 32);
+    assert!(offset_of!(FrameHeader, stream) == 36);
+    assert!(offset_of!(FrameHeader, sequence) == 40);
+    assert!(offset_of!(FrameHeader, capture_timestamp_ns) == 48);
+    assert!(offset_of!(FrameHeader, publish_timestamp_ns) == 56);
+    assert!(offset_of!(FrameHeader, sensor_width) == 64);
+    assert!(offset_of!(FrameHeader, sensor_height) == 68);
+    assert!(offset_of!(FrameHeader, roi) == 72);
+    assert!(offset_of!(FrameHeader, width) == 88);
+    assert!(offset_of!(FrameHeader, height) == 92);
+    assert!(offset_of!(FrameHeader, stride) == 96);
+    assert!(offset_of!(FrameHeader, pixel_format) == 100);
+    assert!(offset_of!(FrameHeader, scale) == 104);
+    assert!(offset_of!(FrameHeader, budget_fraction) == 108);
+    assert!(offset_of!(FrameHeader, plan_id) == 112);
+    assert!(offset_of!(FrameHeader, plan_source_sequence) == 120);
+    assert!(offset_of!(FrameHeader, driver_sequence) == 128);
+    assert!(offset_of!(FrameHeader, flags) == 136);
+    assert!(offset_of!(FrameHeader, reserved0) == 140);
+    assert!(offset_of!(FrameHeader, reserved) == 144);
+    assert!(size_of::<PlanEntry>() == 32 && align_of::<PlanEntry>() == 8);
+    assert!(offset_of!(PlanEntry, rect) == 8);
+    assert!(offset_of!(PlanEntry, object_id) == 24);
+    assert!(offset_of!(PlanEntry, score) == 28);
+    assert!(size_of::<RoiPlan>() == 64 + 32 * MAX_PLAN_ENTRIES && align_of::<RoiPlan>() == 8);
+    assert!(offset_of!(RoiPlan, source_sequence) == 8);
+    assert!(offset_of!(RoiPlan, created_timestamp_ns) == 16);
+    assert!(offset_of!(RoiPlan, camera_id) == 24);
+    assert!(offset_of!(RoiPlan, count) == 28);
+    assert!(offset_of!(RoiPlan, policy) == 32);
+    assert!(offset_of!(RoiPlan, flags) == 36);
+    assert!(offset_of!(RoiPlan, entries) == 64);
+    assert!(size_of::<Stats>() == 168 && align_of::<Stats>() == 8);
+    assert!(offset_of!(Stats, camera_id) == 16);
+    assert!(offset_of!(Stats, state) == 20);
+    assert!(offset_of!(Stats, frames) == 24);
+    assert!(offset_of!(Stats, fps) == 40);
+    assert!(offset_of!(Stats, dropped) == 48);
+    assert!(offset_of!(Stats, corrupt) == 56);
+    assert!(offset_of!(Stats, timeouts) == 64);
+    assert!(offset_of!(Stats, reconnects) == 72);
+    assert!(offset_of!(Stats, plans) == 80);
+    assert!(offset_of!(Stats, last_sequence) == 88);
+    assert!(offset_of!(Stats, publish_latency_p50_ns) == 96);
+    assert!(offset_of!(Stats, publish_latency_p99_ns) == 104);
+    assert!(offset_of!(Stats, undelivered) == 112);
+    assert!(offset_of!(Stats, reserved) == 120);
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn camera_names_round_trip_and_truncate() {
+        let mut h = FrameHeader::default();
+        h.set_camera("mock0");
+        assert_eq!(h.camera(), "mock0");
+        h.set_camera(&"é".repeat(40));
+        assert!(h.camera().len() <= 31 && h.camera().chars().all(|c| c == 'é'));
+    }
+
+    #[test]
+    fn control_delay() {
+        let h = FrameHeader {
+            sequence: 20,
+            plan_id: 3,
+            plan_source_sequence: 18,
+            ..Default::default()
+        };
+        assert_eq!(h.control_delay_frames(), Some(2));
+        assert_eq!(FrameHeader::default().control_delay_frames(), None);
+    }
+
+    #[test]
+    fn plan_entries() {
+        let mut p = RoiPlan { count: 2, ..Default::default() };
+        p.entries[0].target_sequence = 5;
+        p.entries[1].target_sequence = 6;
+        p.entries[2].target_sequence = 7;
+        assert_eq!(p.entries().len(), 2);
+        assert!(p.entry_for(6).is_some() && p.entry_for(7).is_none());
+        p.count = 10_000;
+        assert_eq!(p.entries().len(), MAX_PLAN_ENTRIES);
+    }
+}

@@ -1,0 +1,128 @@
+//! Publishers and subscribers over real iceoryx2 `ipc` services, isolated by a private prefix
+//! and root path.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::time::{Duration, Instant};
+
+use fovea_shm::admin::{Liveness, list_services};
+use fovea_shm::{CameraName, FrameHeader, Qos, Shm, ShmConfig, ShmError, Stats, Topic, WireRect};
+
+fn isolated() -> (tempfile::TempDir, ShmConfig) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("iceoryx2.toml");
+    let tag = dir.path().file_name().unwrap().to_string_lossy().replace('.', "");
+    std::fs::write(
+        &path,
+        format!("[global]\nroot-path = \"{}/\"\nprefix = \"t{tag}_\"\n", dir.path().display()),
+    )
+    .unwrap();
+    (dir, ShmConfig::from_file(path))
+}
+
+#[test]
+fn frames_plans_and_stats_round_trip() {
+    let (_dir, cfg) = isolated();
+    let cam = CameraName::new("cam0").unwrap();
+    let daemon = Shm::new("daemon", &cfg).unwrap();
+    let publisher = daemon.frame_publisher(&cam, Topic::Roi, Qos::frames(4), 1000).unwrap();
+    let plans = daemon.plan_publisher(&cam, Qos::plans(4)).unwrap();
+    let stats = daemon.stats_publisher(&cam, Qos::stats(4)).unwrap();
+
+    let client = Shm::new("client", &cfg).unwrap();
+    let sub = client.frame_subscriber(&cam, Topic::Roi).unwrap();
+    let plan_sub = client.plan_subscriber(&cam).unwrap();
+    let stats_sub = client.stats_subscriber(&cam).unwrap();
+    assert_eq!(sub.publishers(), 1);
+    let (header, payload) = sub.wire_types();
+    assert_eq!(
+        (header.name.as_str(), header.size, header.alignment),
+        ("fovea.FrameHeader.v1", 192, 8)
+    );
+    assert_eq!((payload.name.as_str(), payload.size, payload.alignment), ("u8", 1, 1));
+
+    // Nothing sent yet: waiting times out without a frame.
+    let t = Instant::now();
+    assert!(sub.next(Duration::from_millis(50)).unwrap().is_none());
+    assert!(t.elapsed() >= Duration::from_millis(40));
+
+    for seq in 0..3u64 {
+        let mut loan = publisher.loan(600).unwrap();
+        assert!(loan.payload_mut().iter().all(|&b| b == 0), "loans start zeroed");
+        loan.payload_mut().fill(seq as u8 + 1);
+        let h = loan.header_mut();
+        h.set_camera("cam0");
+        h.sequence = seq;
+        h.roi = WireRect { x: 1, y: 2, width: 3, height: 4 };
+        assert_eq!(loan.send().unwrap(), 1);
+        let frame = sub.next(Duration::from_secs(1)).unwrap().expect("a frame");
+        let (hdr, px): (&FrameHeader, &[u8]) = frame.parts();
+        assert_eq!((hdr.sequence, hdr.camera(), hdr.roi.height), (seq, "cam0", 4));
+        assert_eq!(px.len(), 600);
+        assert!(px.iter().all(|&b| b == seq as u8 + 1));
+    }
+    assert!(matches!(publisher.loan(1001), Err(ShmError::TooLarge { .. })));
+
+    // Latest-wins: two queued frames, `latest` returns the newer and skips one.
+    for seq in 10..12u64 {
+        let mut loan = publisher.loan(10).unwrap();
+        loan.header_mut().sequence = seq;
+        loan.send().unwrap();
+    }
+    let (frame, skipped) = sub.latest(Duration::from_secs(1)).unwrap().unwrap();
+    assert_eq!((frame.header().sequence, skipped), (11, 1));
+
+    plans
+        .publish(|p| {
+            p.plan_id = 5;
+            p.count = 2;
+            p.entries[1].target_sequence = 9;
+        })
+        .unwrap();
+    let plan = plan_sub.next(Duration::from_secs(1)).unwrap().unwrap();
+    assert_eq!((plan.plan_id, plan.entries().len(), plan.entries[1].target_sequence), (5, 2, 9));
+
+    stats.publish(&Stats { dropped: 3, ..Default::default() }).unwrap();
+    assert_eq!(stats_sub.next(Duration::from_secs(1)).unwrap().unwrap().dropped, 3);
+
+    let listed = list_services(client.config()).unwrap();
+    let names: Vec<(&str, &str)> = listed.iter().map(|s| (s.name.as_str(), s.pattern)).collect();
+    for topic in ["roi", "plan", "stats"] {
+        let n = format!("fovea/cam0/{topic}");
+        assert!(names.contains(&(n.as_str(), "publish-subscribe")), "{names:?}");
+        assert!(names.contains(&(n.as_str(), "event")), "{names:?}");
+    }
+    let roi = listed.iter().find(|s| s.name == "fovea/cam0/roi").unwrap();
+    assert!(roi.nodes.iter().any(|n| n.name == "daemon" && n.liveness == Liveness::Alive));
+    assert_eq!(roi.nodes[0].pid, Some(std::process::id() as i32));
+}
+
+#[test]
+fn a_late_subscriber_gets_the_last_frame_and_a_missing_service_is_not_found() {
+    let (_dir, cfg) = isolated();
+    let cam = CameraName::new("cam1").unwrap();
+    let client = Shm::new("client", &cfg).unwrap();
+    assert!(matches!(client.frame_subscriber(&cam, Topic::Ffov), Err(ShmError::NotFound { .. })));
+
+    let daemon = Shm::new("daemon", &cfg).unwrap();
+    let publisher = daemon.frame_publisher(&cam, Topic::Ffov, Qos::frames(2), 64).unwrap();
+    let mut loan = publisher.loan(64).unwrap();
+    loan.header_mut().sequence = 42;
+    loan.send().unwrap();
+    let late = client.frame_subscriber(&cam, Topic::Ffov).unwrap();
+    // History is handed over when the publisher next updates its connections.
+    assert!(late.try_next().unwrap().is_none());
+    publisher.update_connections().unwrap();
+    let frame = late.next(Duration::from_secs(1)).unwrap().expect("history replays the last frame");
+    assert_eq!(frame.header().sequence, 42);
+}
+
+#[test]
+fn a_second_publisher_is_refused() {
+    let (_dir, cfg) = isolated();
+    let cam = CameraName::new("cam2").unwrap();
+    let a = Shm::new("a", &cfg).unwrap();
+    let b = Shm::new("b", &cfg).unwrap();
+    let _first = a.frame_publisher(&cam, Topic::Roi, Qos::frames(2), 64).unwrap();
+    let second = b.frame_publisher(&cam, Topic::Roi, Qos::frames(2), 64);
+    assert!(matches!(second, Err(ShmError::Port { .. })), "{second:?}");
+}
