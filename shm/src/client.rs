@@ -309,6 +309,99 @@ impl Shm {
     }
 }
 
+/// A publisher as the service's dynamic configuration records it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PublisherInfo {
+    /// Largest payload (elements) a sample can hold.
+    pub max_slice_len: usize,
+    /// Samples in its data segment.
+    pub samples: usize,
+}
+
+/// What [`Shm::inspect`] finds about one topic's service.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TopicInfo {
+    /// Service name.
+    pub service: String,
+    /// User-header type.
+    pub header: TypeInfo,
+    /// Payload (element) type.
+    pub payload: TypeInfo,
+    /// Connected publishers.
+    pub publishers: Vec<PublisherInfo>,
+    /// Connected subscribers (including none of the inspector's: it opens no port).
+    pub subscribers: usize,
+    /// QoS: most subscribers.
+    pub max_subscribers: usize,
+    /// QoS: per-subscriber queue.
+    pub buffer: usize,
+    /// QoS: history.
+    pub history: usize,
+    /// QoS: safe overflow (latest wins).
+    pub safe_overflow: bool,
+}
+
+macro_rules! describe {
+    ($name:expr, $factory:expr) => {{
+        let f = $factory;
+        let sc = f.static_config();
+        let d = sc.message_type_details();
+        let info = |t: &iceoryx2::service::static_config::message_type_details::TypeDetail| {
+            TypeInfo { name: t.type_name().to_string(), size: t.size(), alignment: t.alignment() }
+        };
+        let mut publishers = Vec::new();
+        f.dynamic_config().list_publishers(|p| {
+            publishers.push(PublisherInfo {
+                max_slice_len: p.max_slice_len,
+                samples: p.number_of_samples,
+            });
+            CallbackProgression::Continue
+        });
+        TopicInfo {
+            service: $name,
+            header: info(&d.user_header),
+            payload: info(&d.payload),
+            publishers,
+            subscribers: f.dynamic_config().number_of_subscribers(),
+            max_subscribers: sc.max_subscribers(),
+            buffer: sc.subscriber_max_buffer_size(),
+            history: sc.history_size(),
+            safe_overflow: sc.has_safe_overflow(),
+        }
+    }};
+}
+
+impl Shm {
+    /// Opens `camera`'s `topic` service without creating a port and reports its types, QoS
+    /// and connected ports.
+    ///
+    /// # Errors
+    /// [`ShmError::NotFound`] or an incompatible service.
+    pub fn inspect(&self, camera: &CameraName, topic: Topic) -> Result<TopicInfo, ShmError> {
+        let name = service_name(camera, topic);
+        let sname = svc_name(&name)?;
+        let b = self.node.service_builder(&sname);
+        Ok(match topic {
+            Topic::Ffov | Topic::Roi => {
+                let f = b
+                    .publish_subscribe::<[u8]>()
+                    .user_header::<FrameHeader>()
+                    .open()
+                    .map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+            Topic::Plan => {
+                let f = b.publish_subscribe::<RoiPlan>().open().map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+            Topic::Stats => {
+                let f = b.publish_subscribe::<Stats>().open().map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+        })
+    }
+}
+
 fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> ShmError {
     ShmError::Port { service: service.to_owned(), port, reason: format!("{e:?}") }
 }
@@ -347,6 +440,64 @@ pub struct TypeInfo {
     pub size: usize,
     /// Alignment in bytes.
     pub alignment: usize,
+}
+
+/// Something with a listener that [`wait_any`] can sleep on.
+pub trait Listens {
+    /// The listener of the paired event service.
+    fn listener(&self) -> &Listener<ipc::Service>;
+}
+
+impl Listens for FrameSubscriber {
+    fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + 'static> Listens for MessageSubscriber<T> {
+    fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+/// Sleeps in an iceoryx2 `WaitSet` until any of `sources` is notified or `timeout` passes.
+/// Returns, per source, whether it was notified (its listener is drained).
+///
+/// # Errors
+/// [`ShmError::Transfer`] when the wait set cannot be built or waited on.
+pub fn wait_any(sources: &[&dyn Listens], timeout: Duration) -> Result<Vec<bool>, ShmError> {
+    let err = |op, e: &dyn core::fmt::Debug| ShmError::Transfer {
+        service: "(waitset)".into(),
+        op,
+        reason: format!("{e:?}"),
+    };
+    let ws = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err("create", &e))?;
+    let mut guards = Vec::with_capacity(sources.len());
+    for s in sources {
+        guards.push(ws.attach_notification(s.listener()).map_err(|e| err("attach", &e))?);
+    }
+    let mut fired = vec![false; sources.len()];
+    ws.wait_and_process_once_with_timeout(
+        |id| {
+            for (i, g) in guards.iter().enumerate() {
+                if id.has_event_from(g) {
+                    fired[i] = true;
+                }
+            }
+            CallbackProgression::Continue
+        },
+        timeout,
+    )
+    .map_err(|e| err("wait", &e))?;
+    for (s, f) in sources.iter().zip(&fired) {
+        if *f {
+            s.listener().try_wait(|_| {}).map_err(|e| err("drain", &e))?;
+        }
+    }
+    Ok(fired)
 }
 
 /// Publishes one stream's frames: loan, fill in place, send (and notify).

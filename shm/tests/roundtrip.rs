@@ -7,16 +7,35 @@ use std::time::{Duration, Instant};
 use fovea_shm::admin::{Liveness, list_services};
 use fovea_shm::{CameraName, FrameHeader, Qos, Shm, ShmConfig, ShmError, Stats, Topic, WireRect};
 
-fn isolated() -> (tempfile::TempDir, ShmConfig) {
+/// A private iceoryx2 domain; its files in /dev/shm are removed on drop.
+struct Domain {
+    _dir: tempfile::TempDir,
+    prefix: String,
+}
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    std::fs::remove_file(e.path()).ok();
+                }
+            }
+        }
+    }
+}
+
+fn isolated() -> (Domain, ShmConfig) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("iceoryx2.toml");
     let tag = dir.path().file_name().unwrap().to_string_lossy().replace('.', "");
+    let prefix = format!("t{tag}_");
     std::fs::write(
         &path,
-        format!("[global]\nroot-path = \"{}/\"\nprefix = \"t{tag}_\"\n", dir.path().display()),
+        format!("[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n", dir.path().display()),
     )
     .unwrap();
-    (dir, ShmConfig::from_file(path))
+    (Domain { _dir: dir, prefix }, ShmConfig::from_file(path))
 }
 
 #[test]
@@ -83,6 +102,14 @@ fn frames_plans_and_stats_round_trip() {
 
     stats.publish(&Stats { dropped: 3, ..Default::default() }).unwrap();
     assert_eq!(stats_sub.next(Duration::from_secs(1)).unwrap().unwrap().dropped, 3);
+
+    let info = client.inspect(&cam, Topic::Roi).unwrap();
+    assert_eq!(info.header.name, "fovea.FrameHeader.v1");
+    assert_eq!((info.publishers.len(), info.subscribers, info.buffer, info.history), (1, 1, 2, 1));
+    assert_eq!(info.publishers[0].max_slice_len, 1000);
+    assert!(info.safe_overflow);
+    assert_eq!(client.inspect(&cam, Topic::Plan).unwrap().payload.name, "fovea.RoiPlan.v1");
+    assert_eq!(client.inspect(&cam, Topic::Stats).unwrap().payload.size, 168);
 
     let listed = list_services(client.config()).unwrap();
     let names: Vec<(&str, &str)> = listed.iter().map(|s| (s.name.as_str(), s.pattern)).collect();

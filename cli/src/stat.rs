@@ -1,0 +1,257 @@
+//! `fovea stat`: per-stream rate, drops and latency as this client sees them, plus the
+//! daemon's own statistics.
+
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use fovea_shm::{CameraName, Shm, Stats, Topic, wait_any};
+use serde::Serialize;
+
+use crate::common::{now_ns, open_frames, percentiles, stopped};
+
+#[derive(Debug, Default)]
+struct StreamWindow {
+    frames: u64,
+    total: u64,
+    gaps: u64,
+    last_seq: Option<u64>,
+    latencies: Vec<u64>,
+    /// Control delay of each plan first seen in this window.
+    delays: Vec<u64>,
+    /// Recent plan ids already counted.
+    plans_seen: std::collections::VecDeque<u64>,
+}
+
+impl StreamWindow {
+    /// Control delay of a plan: frames from the frame it was computed from to the first frame
+    /// it commanded. Counted once per plan, at its first frame.
+    fn plan_delay(&mut self, h: &fovea_shm::FrameHeader) -> Option<u64> {
+        if h.plan_id == 0 || self.plans_seen.contains(&h.plan_id) {
+            return None;
+        }
+        if self.plans_seen.len() == 64 {
+            self.plans_seen.pop_front();
+        }
+        self.plans_seen.push_back(h.plan_id);
+        h.control_delay_frames()
+    }
+
+    fn add(&mut self, seq: u64, latency_ns: u64, delay: Option<u64>) {
+        if let Some(last) = self.last_seq
+            && seq > last + 1
+        {
+            self.gaps += seq - last - 1;
+        }
+        self.last_seq = Some(seq.max(self.last_seq.unwrap_or(0)));
+        self.frames += 1;
+        self.total += 1;
+        self.latencies.push(latency_ns);
+        if let Some(d) = delay {
+            self.delays.push(d);
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct StreamReport {
+    stream: &'static str,
+    fps: f64,
+    frames: u64,
+    drops: u64,
+    latency_p50_ms: Option<f64>,
+    latency_p99_ms: Option<f64>,
+    control_delay_p50_frames: Option<u64>,
+    control_delay_max_frames: Option<u64>,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    camera: String,
+    elapsed_s: f64,
+    streams: Vec<StreamReport>,
+    daemon: Option<DaemonReport>,
+}
+
+#[derive(Debug, Serialize)]
+struct DaemonReport {
+    state: &'static str,
+    last_sequence: u64,
+    fps: [f32; 2],
+    dropped: u64,
+    corrupt: u64,
+    timeouts: u64,
+    reconnects: u64,
+    plans: u64,
+    publish_latency_p50_ms: f64,
+    publish_latency_p99_ms: f64,
+}
+
+fn report(name: &'static str, w: &mut StreamWindow, secs: f64) -> StreamReport {
+    let lat = percentiles(&mut w.latencies);
+    let max_delay = w.delays.iter().copied().max();
+    let delay = percentiles(&mut w.delays);
+    let r = StreamReport {
+        stream: name,
+        fps: w.frames as f64 / secs,
+        frames: w.total,
+        drops: w.gaps,
+        latency_p50_ms: lat.map(|l| l.0 as f64 / 1e6),
+        latency_p99_ms: lat.map(|l| l.1 as f64 / 1e6),
+        control_delay_p50_frames: delay.map(|d| d.0),
+        control_delay_max_frames: max_delay,
+    };
+    w.frames = 0;
+    w.latencies.clear();
+    w.delays.clear();
+    r
+}
+
+fn state_name(code: u32) -> &'static str {
+    match code {
+        0 => "starting",
+        1 => "streaming",
+        2 => "reconnecting",
+        3 => "stopping",
+        _ => "unknown",
+    }
+}
+
+/// Runs `fovea stat`.
+pub fn run(
+    shm: &Shm,
+    camera: &CameraName,
+    interval: Duration,
+    duration: Option<Duration>,
+    json: bool,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let ffov = open_frames(shm, camera, Topic::Ffov, Duration::from_secs(5))?;
+    let roi = open_frames(shm, camera, Topic::Roi, Duration::from_secs(5))?;
+    let stats = shm.stats_subscriber(camera)?;
+    let start = Instant::now();
+    let mut windows = [StreamWindow::default(), StreamWindow::default()];
+    let mut daemon: Option<Stats> = None;
+    let mut window_start = Instant::now();
+    loop {
+        let fired = wait_any(&[&ffov, &roi, &stats], Duration::from_millis(100))?;
+        let now = now_ns();
+        for (i, sub) in [&ffov, &roi].into_iter().enumerate() {
+            if !fired[i] {
+                continue;
+            }
+            while let Some(frame) = sub.try_next()? {
+                let h = frame.header();
+                let delay = windows[i].plan_delay(h);
+                windows[i].add(h.sequence, now.saturating_sub(h.capture_timestamp_ns), delay);
+            }
+        }
+        while let Some(s) = stats.try_next()? {
+            daemon = Some(s);
+        }
+        let done = stopped(stop) || duration.is_some_and(|d| start.elapsed() >= d);
+        if window_start.elapsed() >= interval || done {
+            let secs = window_start.elapsed().as_secs_f64().max(1e-9);
+            window_start = Instant::now();
+            let r = Report {
+                camera: camera.to_string(),
+                elapsed_s: start.elapsed().as_secs_f64(),
+                streams: vec![
+                    report("ffov", &mut windows[0], secs),
+                    report("roi", &mut windows[1], secs),
+                ],
+                daemon: daemon.map(|s| DaemonReport {
+                    state: state_name(s.state),
+                    last_sequence: s.last_sequence,
+                    fps: s.fps,
+                    dropped: s.dropped,
+                    corrupt: s.corrupt,
+                    timeouts: s.timeouts,
+                    reconnects: s.reconnects,
+                    plans: s.plans,
+                    publish_latency_p50_ms: s.publish_latency_p50_ns as f64 / 1e6,
+                    publish_latency_p99_ms: s.publish_latency_p99_ns as f64 / 1e6,
+                }),
+            };
+            print_report(&r, json)?;
+        }
+        if done {
+            return Ok(());
+        }
+    }
+}
+
+fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(r)?);
+        return Ok(());
+    }
+    let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} ms"));
+    println!("{} @ {:.1} s", r.camera, r.elapsed_s);
+    println!(
+        "  {:<6} {:>7} {:>8} {:>7} {:>12} {:>12} {:>16}",
+        "stream", "fps", "frames", "drops", "latency p50", "latency p99", "control delay"
+    );
+    for s in &r.streams {
+        let delay = match (s.control_delay_p50_frames, s.control_delay_max_frames) {
+            (Some(p50), Some(max)) => format!("{p50} (max {max}) fr"),
+            _ => "-".into(),
+        };
+        println!(
+            "  {:<6} {:>7.1} {:>8} {:>7} {:>12} {:>12} {:>16}",
+            s.stream,
+            s.fps,
+            s.frames,
+            s.drops,
+            ms(s.latency_p50_ms),
+            ms(s.latency_p99_ms),
+            delay
+        );
+    }
+    match &r.daemon {
+        Some(d) => println!(
+            "  daemon: {} seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+            d.state,
+            d.last_sequence,
+            d.dropped,
+            d.corrupt,
+            d.timeouts,
+            d.reconnects,
+            d.plans,
+            d.publish_latency_p50_ms,
+            d.publish_latency_p99_ms
+        ),
+        None => println!("  daemon: no statistics yet"),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn control_delay_is_counted_once_per_plan_at_its_first_frame() {
+        let mut w = StreamWindow::default();
+        let h = |seq, plan_id, src| fovea_shm::FrameHeader {
+            sequence: seq,
+            plan_id,
+            plan_source_sequence: src,
+            ..Default::default()
+        };
+        assert_eq!(w.plan_delay(&h(10, 1, 9)), Some(1));
+        assert_eq!(w.plan_delay(&h(11, 1, 9)), None);
+        assert_eq!(w.plan_delay(&h(19, 2, 17)), Some(2));
+        assert_eq!(w.plan_delay(&h(20, 0, 0)), None);
+    }
+
+    #[test]
+    fn gaps_count_missing_sequences() {
+        let mut w = StreamWindow::default();
+        for s in [1, 2, 5, 6, 6, 9] {
+            w.add(s, 10, None);
+        }
+        assert_eq!(w.gaps, 4);
+        let r = report("roi", &mut w, 1.0);
+        assert_eq!((r.frames, r.drops, r.fps), (6, 4, 6.0));
+    }
+}

@@ -1,0 +1,100 @@
+//! `fovead`: the fovea edge daemon. See `fovead --help` and `configs/README.md`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::Parser;
+use fovea_daemon::config::LogFormat;
+use fovea_daemon::{DaemonConfig, Shutdown};
+
+/// The system-wide configuration, used when `--config` is not given and the file exists.
+const SYSTEM_CONFIG: &str = "/etc/fovea/fovead.toml";
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "fovead",
+    version,
+    about = "fovea edge daemon: foveated dual-stream capture over iceoryx2 shared memory"
+)]
+struct Args {
+    /// Configuration file. Default: /etc/fovea/fovead.toml if it exists, else the built-in
+    /// defaults (the mock sensor, 1920x1080 at 30 fps, pixel budget 1/8).
+    #[arg(short, long, value_name = "FILE")]
+    config: Option<PathBuf>,
+
+    /// Validate FILE, print a summary and exit (0: valid, 2: invalid).
+    #[arg(long, value_name = "FILE", conflicts_with = "config")]
+    check_config: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    if let Some(path) = args.check_config {
+        return match DaemonConfig::load(&path) {
+            Ok(cfg) => {
+                println!("{}: OK: {}", path.display(), cfg.summary());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("fovead: invalid configuration: {e}");
+                ExitCode::from(2)
+            }
+        };
+    }
+    let config = match args.config.clone().or_else(|| {
+        let p = PathBuf::from(SYSTEM_CONFIG);
+        p.is_file().then_some(p)
+    }) {
+        Some(path) => match DaemonConfig::load(&path) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("fovead: invalid configuration: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => DaemonConfig::defaults(),
+    };
+    init_logging(&config);
+    match serve(&config) {
+        Ok(()) => {
+            tracing::info!("stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("fovead: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn serve(config: &DaemonConfig) -> anyhow::Result<()> {
+    let shutdown = Shutdown::new();
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        // A second signal while stopping exits at once.
+        signal_hook::flag::register_conditional_shutdown(signal, 130, shutdown.flag())
+            .context("installing signal handlers")?;
+        signal_hook::flag::register(signal, shutdown.flag())
+            .context("installing signal handlers")?;
+    }
+    tracing::info!(config = %config.source, "{}", config.summary());
+    fovea_daemon::run(config, shutdown).context("fovead")?;
+    Ok(())
+}
+
+fn init_logging(config: &DaemonConfig) {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("FOVEA_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&config.log_level));
+    let plain = match config.log_format {
+        LogFormat::Plain => true,
+        LogFormat::Text => false,
+        LogFormat::Auto => std::env::var_os("JOURNAL_STREAM").is_some(),
+    };
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    if plain {
+        builder.without_time().with_ansi(false).init();
+    } else {
+        builder.init();
+    }
+}

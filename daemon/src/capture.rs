@@ -1,0 +1,262 @@
+//! The capture stage: the sensor writes each frame straight into a loaned shared-memory sample,
+//! the thread fills in the header and sends it.
+//!
+//! Per frame: one loan per stream (zeroed by iceoryx2), the driver's write into it (for USB, the
+//! kernel's copy out of its transfer buffer), a header of 192 bytes, send, notify. No frame
+//! buffer of the daemon's own exists.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use crossbeam_channel::Receiver;
+use fovea_drivers::clock::monotonic_ns;
+use fovea_drivers::{
+    ErrorKind, FrameMeta, FrameSink, RoiSchedule, Sensor, SensorError, SinkError, StreamConfig,
+    StreamKind,
+};
+use fovea_shm::wire::{STREAM_FFOV, STREAM_ROI, daemon_state};
+use fovea_shm::{
+    CameraName, FrameLoan, FramePublisher, Qos, Shm, ShmConfig, ShmError, Topic, WireRect,
+};
+
+use crate::shared::{Shared, Stage};
+use crate::shutdown::Shutdown;
+
+/// Why the capture stage stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// Shared memory failed.
+    #[error(transparent)]
+    Shm(#[from] ShmError),
+    /// The sensor failed in a way reconnecting does not fix.
+    #[error("sensor: {0}")]
+    Sensor(#[from] SensorError),
+}
+
+/// A [`FrameSink`] that hands out loaned samples of the two frame publishers.
+struct ShmSink<'p> {
+    ffov: &'p FramePublisher,
+    roi: &'p FramePublisher,
+    pending: Option<(StreamKind, FrameLoan<'p>)>,
+}
+
+impl FrameSink for ShmSink<'_> {
+    fn frame_buffer(&mut self, stream: StreamKind, len: usize) -> Result<&mut [u8], SinkError> {
+        // A loan left over from a failed read goes back to the pool here.
+        self.pending = None;
+        let publisher = match stream {
+            StreamKind::Ffov => self.ffov,
+            StreamKind::Roi => self.roi,
+        };
+        let loan = publisher.loan(len).map_err(|e| SinkError::Unavailable {
+            stream,
+            len,
+            reason: e.to_string(),
+        })?;
+        let (_, loan) = self.pending.insert((stream, loan));
+        Ok(loan.payload_mut())
+    }
+}
+
+/// Everything the capture thread needs.
+pub struct CaptureStage {
+    /// Camera.
+    pub camera: CameraName,
+    /// Camera id.
+    pub camera_id: u32,
+    /// iceoryx2 configuration.
+    pub shm: ShmConfig,
+    /// Subscribers per service.
+    pub max_subscribers: usize,
+    /// The sensor, opened and configured.
+    pub sensor: Box<dyn Sensor + Send>,
+    /// The applied stream configuration.
+    pub streams: StreamConfig,
+    /// Plans from the policy thread.
+    pub plans: Receiver<RoiSchedule>,
+    /// Shared state.
+    pub shared: Arc<Shared>,
+    /// Stop.
+    pub shutdown: Shutdown,
+}
+
+impl CaptureStage {
+    /// Streams until shutdown, reconnecting when the sensor disappears.
+    ///
+    /// # Errors
+    /// [`CaptureError`] when shared memory fails or the sensor fails unrecoverably.
+    pub fn run(mut self) -> Result<(), CaptureError> {
+        let shm = Shm::new("fovead_capture", &self.shm)?;
+        let qos = Qos::frames(self.max_subscribers);
+        let ffov = shm.frame_publisher(
+            &self.camera,
+            Topic::Ffov,
+            qos,
+            self.streams.frame_len(StreamKind::Ffov),
+        )?;
+        let roi = shm.frame_publisher(
+            &self.camera,
+            Topic::Roi,
+            qos,
+            self.streams.frame_len(StreamKind::Roi),
+        )?;
+        tracing::info!(
+            ffov = ffov.name(),
+            roi = roi.name(),
+            ffov_bytes = ffov.max_len(),
+            roi_bytes = roi.max_len(),
+            chunks_per_publisher = qos.chunks(1),
+            "frame services up"
+        );
+        self.sensor.start()?;
+        self.shared.state.store(daemon_state::STREAMING, Ordering::Relaxed);
+        let result = self.stream(&ffov, &roi);
+        self.shared.state.store(daemon_state::STOPPING, Ordering::Relaxed);
+        if let Err(e) = self.sensor.stop() {
+            tracing::debug!(error = %e, "stopping the sensor failed");
+        }
+        result
+    }
+
+    fn stream(&mut self, ffov: &FramePublisher, roi: &FramePublisher) -> Result<(), CaptureError> {
+        let (w, h) = (self.sensor.info().width, self.sensor.info().height);
+        let sensor_px = f64::from(w) * f64::from(h);
+        let mut sink = ShmSink { ffov, roi, pending: None };
+        let mut consecutive_other = 0u32;
+        while !self.shutdown.is_requested() {
+            self.shared.beat(Stage::Capture, monotonic_ns());
+            while let Ok(plan) = self.plans.try_recv() {
+                if let Err(e) = self.sensor.schedule(&plan) {
+                    self.shared.plan_errors.fetch_add(1, Ordering::Relaxed);
+                    if e.kind() == ErrorKind::Disconnected {
+                        break;
+                    }
+                    tracing::warn!(plan_id = plan.plan_id, error = %e, "the sensor refused a plan");
+                }
+            }
+            match self.sensor.read_frame(&mut sink) {
+                Ok(meta) => {
+                    consecutive_other = 0;
+                    let Some((stream, mut loan)) = sink.pending.take() else {
+                        tracing::error!("driver returned a frame without writing one");
+                        continue;
+                    };
+                    debug_assert_eq!(stream, meta.stream);
+                    fill_header(
+                        loan.header_mut(),
+                        &meta,
+                        &self.camera,
+                        self.camera_id,
+                        w,
+                        h,
+                        sensor_px,
+                    );
+                    let delivered = loan.send()?;
+                    let now = monotonic_ns();
+                    let i = stream_index(meta.stream);
+                    self.shared.frames[i].fetch_add(1, Ordering::Relaxed);
+                    self.shared.last_sequence.store(meta.sequence, Ordering::Relaxed);
+                    if delivered == 0 {
+                        self.shared.undelivered.fetch_add(1, Ordering::Relaxed);
+                    }
+                    self.shared.record_latency(now.saturating_sub(meta.timestamp_ns));
+                    self.shared.first_frame.store(true, Ordering::Relaxed);
+                    tracing::trace!(
+                        seq = meta.sequence,
+                        stream = meta.stream.name(),
+                        delivered,
+                        "frame"
+                    );
+                }
+                Err(e) => match e.kind() {
+                    ErrorKind::Timeout | ErrorKind::Protocol => {
+                        tracing::debug!(error = %e, "frame lost");
+                    }
+                    ErrorKind::Disconnected => self.reconnect(&e),
+                    _ => {
+                        consecutive_other += 1;
+                        tracing::warn!(error = %e, "reading a frame failed");
+                        if consecutive_other >= 50 {
+                            return Err(e.into());
+                        }
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                },
+            }
+            self.shared.mirror(&self.sensor.counters());
+        }
+        Ok(())
+    }
+
+    /// Retries until the sensor is back or shutdown; services stay up meanwhile.
+    fn reconnect(&mut self, cause: &SensorError) {
+        tracing::warn!(error = %cause, "sensor disconnected; reconnecting");
+        self.shared.state.store(daemon_state::RECONNECTING, Ordering::Relaxed);
+        let started = monotonic_ns();
+        let mut delay = Duration::from_millis(20);
+        let mut attempts = 0u32;
+        while !self.shutdown.is_requested() {
+            self.shared.beat(Stage::Capture, monotonic_ns());
+            attempts += 1;
+            match self.sensor.reconnect() {
+                Ok(()) => {
+                    let ms = (monotonic_ns() - started) / 1_000_000;
+                    tracing::info!(attempts, outage_ms = ms, "sensor reconnected");
+                    self.shared.state.store(daemon_state::STREAMING, Ordering::Relaxed);
+                    return;
+                }
+                Err(e) if e.kind() == ErrorKind::Disconnected => {}
+                Err(e) => tracing::warn!(error = %e, "reconnect attempt failed"),
+            }
+            std::thread::sleep(delay);
+            delay = (delay * 2).min(Duration::from_millis(250));
+        }
+    }
+}
+
+fn stream_index(s: StreamKind) -> usize {
+    match s {
+        StreamKind::Ffov => 0,
+        StreamKind::Roi => 1,
+    }
+}
+
+fn fill_header(
+    h: &mut fovea_shm::FrameHeader,
+    meta: &FrameMeta,
+    camera: &CameraName,
+    camera_id: u32,
+    sensor_width: u32,
+    sensor_height: u32,
+    sensor_px: f64,
+) {
+    h.set_camera(camera.as_str());
+    h.camera_id = camera_id;
+    h.stream = match meta.stream {
+        StreamKind::Ffov => STREAM_FFOV,
+        StreamKind::Roi => STREAM_ROI,
+    };
+    h.sequence = meta.sequence;
+    h.capture_timestamp_ns = meta.timestamp_ns;
+    h.sensor_width = sensor_width;
+    h.sensor_height = sensor_height;
+    h.roi = WireRect {
+        x: meta.window.x,
+        y: meta.window.y,
+        width: meta.window.width,
+        height: meta.window.height,
+    };
+    h.width = meta.width;
+    h.height = meta.height;
+    h.stride = meta.stride;
+    h.pixel_format = meta.format.fourcc();
+    h.scale =
+        if meta.window.width == 0 { 0.0 } else { meta.width as f32 / meta.window.width as f32 };
+    h.budget_fraction = (f64::from(meta.width) * f64::from(meta.height) / sensor_px) as f32;
+    h.plan_id = meta.plan_id;
+    h.plan_source_sequence = meta.plan_source_sequence;
+    h.driver_sequence = meta.driver_sequence;
+    h.flags = meta.flags;
+    h.publish_timestamp_ns = monotonic_ns();
+}

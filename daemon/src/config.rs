@@ -1,0 +1,856 @@
+//! The daemon's configuration: parsed strictly (unknown keys are errors), then validated into
+//! [`DaemonConfig`] with every size resolved. `configs/README.md` documents every key.
+
+use std::path::{Path, PathBuf};
+
+use fovea_drivers::{PixelFormat, StreamConfig};
+use fovea_scene::{MAX_SENSOR_HEIGHT, MAX_SENSOR_WIDTH, SceneConfig};
+use fovea_shm::CameraName;
+use serde::Deserialize;
+
+/// A configuration problem, naming the file, the key and the reason.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: {}{reason}", key.as_ref().map(|k| format!("key `{k}`: ")).unwrap_or_default())]
+pub struct ConfigError {
+    /// The file (or `<string>`).
+    pub file: String,
+    /// Dotted key path, when the problem is with one key.
+    pub key: Option<String>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl ConfigError {
+    fn key(file: &str, key: &str, reason: impl Into<String>) -> Self {
+        Self { file: file.to_owned(), key: Some(key.to_owned()), reason: reason.into() }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The file as written. Defaults are the documented ones (configs/README.md).
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+struct RawConfig {
+    #[serde(default)]
+    camera: RawCamera,
+    #[serde(default)]
+    sensor: RawSensor,
+    #[serde(default)]
+    streams: RawStreams,
+    #[serde(default)]
+    policy: RawPolicy,
+    #[serde(default)]
+    services: RawServices,
+    #[serde(default)]
+    stats: RawStats,
+    #[serde(default)]
+    watchdog: RawWatchdog,
+    #[serde(default)]
+    logging: RawLogging,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawCamera {
+    name: String,
+    id: u32,
+}
+
+impl Default for RawCamera {
+    fn default() -> Self {
+        Self { name: "mock0".into(), id: 0 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawSensor {
+    driver: String,
+    width: Option<u32>,
+    height: Option<u32>,
+    fps: f64,
+    pixel_format: String,
+    frame_timeout_ms: u64,
+    control_timeout_ms: u64,
+    #[serde(default)]
+    mock: RawMock,
+    #[serde(default)]
+    usb: RawUsb,
+}
+
+impl Default for RawSensor {
+    fn default() -> Self {
+        Self {
+            driver: "mock".into(),
+            width: None,
+            height: None,
+            fps: 30.0,
+            pixel_format: "rgb24".into(),
+            frame_timeout_ms: 500,
+            control_timeout_ms: 500,
+            mock: RawMock::default(),
+            usb: RawUsb::default(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawMock {
+    seed: u64,
+    players: u32,
+    referees: u32,
+    ball: bool,
+    text_patches: u32,
+    pacing: String,
+}
+
+impl Default for RawMock {
+    fn default() -> Self {
+        let s = SceneConfig::default();
+        Self {
+            seed: s.seed,
+            players: s.players,
+            referees: s.referees,
+            ball: s.ball,
+            text_patches: s.text_patches,
+            pacing: "realtime".into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawUsb {
+    vid: u32,
+    pid: u32,
+    serial: Option<String>,
+}
+
+impl Default for RawUsb {
+    fn default() -> Self {
+        Self {
+            vid: u32::from(fovea_drivers::usb::protocol::DEFAULT_VID),
+            pid: u32::from(fovea_drivers::usb::protocol::DEFAULT_PID),
+            serial: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawStreams {
+    ffov_scale: f64,
+    roi_fraction: f64,
+    roi_scale: f64,
+    pixel_budget: Option<f64>,
+}
+
+impl Default for RawStreams {
+    fn default() -> Self {
+        Self { ffov_scale: 0.25, roi_fraction: 1.0 / 16.0, roi_scale: 1.0, pixel_budget: None }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawPolicy {
+    kind: String,
+    history: u32,
+    horizon: u32,
+    replan_interval: u32,
+    centre: [f64; 2],
+    path: Vec<[f64; 2]>,
+    path_period_s: f64,
+}
+
+impl Default for RawPolicy {
+    fn default() -> Self {
+        Self {
+            kind: "scripted".into(),
+            history: 4,
+            horizon: 16,
+            replan_interval: 8,
+            centre: [0.5, 0.5],
+            path: vec![[0.2, 0.3], [0.8, 0.3], [0.8, 0.7], [0.2, 0.7]],
+            path_period_s: 8.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawServices {
+    max_subscribers: u32,
+    iceoryx2_config: Option<PathBuf>,
+}
+
+impl Default for RawServices {
+    fn default() -> Self {
+        Self { max_subscribers: 8, iceoryx2_config: None }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawStats {
+    interval_ms: u64,
+    print: bool,
+}
+
+impl Default for RawStats {
+    fn default() -> Self {
+        Self { interval_ms: 1000, print: true }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawWatchdog {
+    stage_timeout_ms: u64,
+}
+
+impl Default for RawWatchdog {
+    fn default() -> Self {
+        Self { stage_timeout_ms: 2000 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawLogging {
+    level: String,
+    format: String,
+}
+
+impl Default for RawLogging {
+    fn default() -> Self {
+        Self { level: "info".into(), format: "auto".into() }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The validated configuration.
+
+/// Which driver produces frames.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DriverConfig {
+    /// The built-in mock sensor: the in-process mock USB device behind the real USB host code.
+    Mock {
+        /// The scene it renders (its size is the sensor size).
+        scene: SceneConfig,
+        /// Realtime or free-running.
+        pacing: fovea_drivers::usb::Pacing,
+    },
+    /// A real USB sensor speaking the fovea protocol, through libusb.
+    Usb {
+        /// Vendor id.
+        vid: u16,
+        /// Product id.
+        pid: u16,
+        /// Serial number to pick one of several.
+        serial: Option<String>,
+    },
+}
+
+/// The scripted policy kinds of this release.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PolicyKind {
+    /// The ROI stays centred on a fixed point (normalised coordinates).
+    Fixed {
+        /// `(x, y)` in `[0, 1]`.
+        centre: (f64, f64),
+    },
+    /// The ROI follows a closed path of waypoints (normalised), once per period.
+    Scripted {
+        /// Waypoints in `[0, 1]²`.
+        path: Vec<(f64, f64)>,
+        /// Seconds per loop.
+        period_s: f64,
+    },
+}
+
+/// Receding-horizon and policy settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyConfig {
+    /// Policy.
+    pub kind: PolicyKind,
+    /// T_o: frames of history a plan is computed from.
+    pub history: u32,
+    /// T_p: frames each plan covers.
+    pub horizon: u32,
+    /// T_a: frames between replans.
+    pub replan_interval: u32,
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    /// `plain` under systemd (`JOURNAL_STREAM` set), `text` otherwise.
+    Auto,
+    /// Timestamps and colours.
+    Text,
+    /// No timestamps or colours (the journal adds its own).
+    Plain,
+}
+
+/// The daemon's validated configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DaemonConfig {
+    /// Where it came from.
+    pub source: String,
+    /// Camera name (service names are `fovea/<name>/…`).
+    pub camera: CameraName,
+    /// Camera id (in every header).
+    pub camera_id: u32,
+    /// Driver.
+    pub driver: DriverConfig,
+    /// Expected sensor size (`None`: whatever the device reports).
+    pub sensor_size: Option<(u32, u32)>,
+    /// Streams as requested from the sensor (sizes resolved for `sensor_size`, or resolved
+    /// again at start-up for the size the device reports).
+    pub streams: StreamsConfig,
+    /// Frame and control timeouts.
+    pub frame_timeout: std::time::Duration,
+    /// Control transfer timeout.
+    pub control_timeout: std::time::Duration,
+    /// Policy.
+    pub policy: PolicyConfig,
+    /// Most subscribers per service.
+    pub max_subscribers: usize,
+    /// iceoryx2 configuration file.
+    pub iceoryx2_config: Option<PathBuf>,
+    /// Statistics interval.
+    pub stats_interval: std::time::Duration,
+    /// Log a stats line every interval.
+    pub print_stats: bool,
+    /// A stage that has not reported for this long is considered hung.
+    pub stage_timeout: std::time::Duration,
+    /// `tracing` filter directive.
+    pub log_level: String,
+    /// Log format.
+    pub log_format: LogFormat,
+}
+
+/// Stream geometry as fractions, resolved against a sensor size by [`StreamsConfig::resolve`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamsConfig {
+    /// FFoV output pixels per sensor pixel (per axis).
+    pub ffov_scale: f64,
+    /// ROI area as a fraction of the field of view (aspect kept).
+    pub roi_fraction: f64,
+    /// ROI output pixels per sensor pixel (1 = full resolution).
+    pub roi_scale: f64,
+    /// Frame rate.
+    pub fps: f64,
+    /// Pixel format.
+    pub format: PixelFormat,
+}
+
+impl StreamsConfig {
+    /// The stream configuration for a `width × height` sensor.
+    pub fn resolve(&self, width: u32, height: u32) -> StreamConfig {
+        let r = |v: f64| (v.round() as u32).max(1);
+        let side = self.roi_fraction.sqrt();
+        let (roi_w, roi_h) = (r(f64::from(width) * side), r(f64::from(height) * side));
+        StreamConfig {
+            ffov_width: r(f64::from(width) * self.ffov_scale),
+            ffov_height: r(f64::from(height) * self.ffov_scale),
+            roi_width: roi_w,
+            roi_height: roi_h,
+            roi_output_width: r(f64::from(roi_w) * self.roi_scale),
+            roi_output_height: r(f64::from(roi_h) * self.roi_scale),
+            format: self.format,
+            fps: self.fps,
+        }
+    }
+
+    /// Pixels read out per frame (both streams) as a fraction of the sensor's pixels.
+    pub fn pixel_budget(&self) -> f64 {
+        self.ffov_scale * self.ffov_scale + self.roi_fraction * self.roi_scale * self.roi_scale
+    }
+}
+
+/// Budget of resolved sizes: exact pixel counts over the sensor's.
+pub fn resolved_budget(s: &StreamConfig, width: u32, height: u32) -> f64 {
+    let px = |w: u32, h: u32| f64::from(w) * f64::from(h);
+    (px(s.ffov_width, s.ffov_height) + px(s.roi_output_width, s.roi_output_height))
+        / px(width, height)
+}
+
+impl DaemonConfig {
+    /// Reads and validates a configuration file. Relative paths inside it are taken relative
+    /// to the file's folder.
+    ///
+    /// # Errors
+    /// [`ConfigError`] naming the file, the key and the reason.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: None,
+            reason: format!("cannot read: {e}"),
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, &file, base)
+    }
+
+    /// Parses and validates configuration text; `file` names it in errors and `base` resolves
+    /// relative paths.
+    ///
+    /// # Errors
+    /// [`ConfigError`].
+    pub fn parse(text: &str, file: &str, base: &Path) -> Result<Self, ConfigError> {
+        let raw = parse_raw(text, file)?;
+        validate(raw, file, base)
+    }
+
+    /// Defaults (the built-in mock sensor, 1920×1080 at 30 fps, budget 1/8).
+    pub fn defaults() -> Self {
+        // The defaults are valid by construction; a failure here is a programming error that
+        // the unit tests catch.
+        match validate(RawConfig::default(), "<defaults>", Path::new(".")) {
+            Ok(c) => c,
+            Err(e) => panic!("built-in defaults are invalid: {e}"),
+        }
+    }
+
+    /// A one-line summary for logs and `--check-config`.
+    pub fn summary(&self) -> String {
+        let (w, h) = self.sensor_size.unwrap_or((0, 0));
+        let s = self.streams.resolve(w.max(1), h.max(1));
+        let driver = match &self.driver {
+            DriverConfig::Mock { .. } => "mock".to_owned(),
+            DriverConfig::Usb { vid, pid, .. } => format!("usb {vid:04x}:{pid:04x}"),
+        };
+        let size = match self.sensor_size {
+            Some((w, h)) => format!("{w}x{h}"),
+            None => "device-reported size".into(),
+        };
+        format!(
+            "camera {} ({driver}, {size} @ {} fps): FFoV {}x{}, ROI {}x{} -> {}x{}, {}, pixel budget {:.4}",
+            self.camera,
+            self.streams.fps,
+            s.ffov_width,
+            s.ffov_height,
+            s.roi_width,
+            s.roi_height,
+            s.roi_output_width,
+            s.roi_output_height,
+            self.streams.format.name(),
+            self.streams.pixel_budget()
+        )
+    }
+}
+
+fn parse_raw(text: &str, file: &str) -> Result<RawConfig, ConfigError> {
+    let located = |e: &toml::de::Error| match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!(" (line {line}, column {col})")
+        }
+        None => String::new(),
+    };
+    let de = toml::de::Deserializer::parse(text).map_err(|e| ConfigError {
+        file: file.to_owned(),
+        key: None,
+        reason: format!("{}{}", e.message(), located(&e)),
+    })?;
+    serde_path_to_error::deserialize::<_, RawConfig>(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.inner();
+        ConfigError {
+            file: file.to_owned(),
+            key: (path != "." && !path.is_empty()).then_some(path),
+            reason: format!("{}{}", inner.message(), located(inner)),
+        }
+    })
+}
+
+fn in_range(file: &str, key: &str, v: f64, lo_open: f64, hi: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > lo_open && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::key(file, key, format!("must be in ({lo_open}, {hi}], got {v}")))
+    }
+}
+
+fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, ConfigError> {
+    let camera = CameraName::new(&raw.camera.name)
+        .map_err(|e| ConfigError::key(file, "camera.name", e.to_string()))?;
+
+    let s = &raw.sensor;
+    in_range(file, "sensor.fps", s.fps, 0.0, 1000.0)?;
+    let format = PixelFormat::from_name(&s.pixel_format).ok_or_else(|| {
+        ConfigError::key(
+            file,
+            "sensor.pixel-format",
+            format!("unknown format {:?}; use one of rgb24, grey8", s.pixel_format),
+        )
+    })?;
+    for (key, v) in [
+        ("sensor.frame-timeout-ms", s.frame_timeout_ms),
+        ("sensor.control-timeout-ms", s.control_timeout_ms),
+    ] {
+        if !(10..=60_000).contains(&v) {
+            return Err(ConfigError::key(file, key, format!("must be 10..=60000 ms, got {v}")));
+        }
+    }
+    let sensor_size = match (s.width, s.height) {
+        (Some(w), Some(h)) => {
+            if w == 0 || w > MAX_SENSOR_WIDTH {
+                return Err(ConfigError::key(
+                    file,
+                    "sensor.width",
+                    format!("must be 1..={MAX_SENSOR_WIDTH}, got {w}"),
+                ));
+            }
+            if h == 0 || h > MAX_SENSOR_HEIGHT {
+                return Err(ConfigError::key(
+                    file,
+                    "sensor.height",
+                    format!("must be 1..={MAX_SENSOR_HEIGHT}, got {h}"),
+                ));
+            }
+            Some((w, h))
+        }
+        (None, None) => None,
+        (Some(_), None) => {
+            return Err(ConfigError::key(file, "sensor.height", "missing (sensor.width is set)"));
+        }
+        (None, Some(_)) => {
+            return Err(ConfigError::key(file, "sensor.width", "missing (sensor.height is set)"));
+        }
+    };
+    // The [sensor.usb] ids are checked even when another driver is selected.
+    let id = |key: &str, v: u32| {
+        u16::try_from(v)
+            .map_err(|_| ConfigError::key(file, key, format!("must be 0..=0xffff, got {v:#x}")))
+    };
+    let (vid, pid) = (id("sensor.usb.vid", s.usb.vid)?, id("sensor.usb.pid", s.usb.pid)?);
+    let driver = match s.driver.as_str() {
+        "mock" => {
+            let (w, h) = sensor_size.unwrap_or((1920, 1080));
+            let pacing = match s.mock.pacing.as_str() {
+                "realtime" => fovea_drivers::usb::Pacing::Realtime,
+                "free-running" => fovea_drivers::usb::Pacing::FreeRunning,
+                other => {
+                    return Err(ConfigError::key(
+                        file,
+                        "sensor.mock.pacing",
+                        format!("unknown pacing {other:?}; use realtime or free-running"),
+                    ));
+                }
+            };
+            let scene = SceneConfig {
+                seed: s.mock.seed,
+                sensor_width: w,
+                sensor_height: h,
+                fps: s.fps,
+                players: s.mock.players,
+                referees: s.mock.referees,
+                ball: s.mock.ball,
+                text_patches: s.mock.text_patches,
+            };
+            fovea_scene::Scene::new(scene.clone())
+                .map_err(|e| ConfigError::key(file, "sensor.mock", e.to_string()))?;
+            DriverConfig::Mock { scene, pacing }
+        }
+        "usb" => DriverConfig::Usb { vid, pid, serial: s.usb.serial.clone() },
+        other => {
+            return Err(ConfigError::key(
+                file,
+                "sensor.driver",
+                format!("unknown driver {other:?}; use mock or usb"),
+            ));
+        }
+    };
+    let sensor_size = match driver {
+        DriverConfig::Mock { ref scene, .. } => Some((scene.sensor_width, scene.sensor_height)),
+        DriverConfig::Usb { .. } => sensor_size,
+    };
+
+    let st = &raw.streams;
+    in_range(file, "streams.ffov-scale", st.ffov_scale, 0.0, 1.0)?;
+    in_range(file, "streams.roi-fraction", st.roi_fraction, 0.0, 1.0)?;
+    in_range(file, "streams.roi-scale", st.roi_scale, 0.0, 1.0)?;
+    let streams = StreamsConfig {
+        ffov_scale: st.ffov_scale,
+        roi_fraction: st.roi_fraction,
+        roi_scale: st.roi_scale,
+        fps: s.fps,
+        format,
+    };
+    let budget = streams.pixel_budget();
+    if let Some(stated) = st.pixel_budget
+        && (stated - budget).abs() > 0.005
+    {
+        return Err(ConfigError::key(
+            file,
+            "streams.pixel-budget",
+            format!(
+                "{stated} does not match ffov-scale² + roi-fraction × roi-scale² = {}² + {} × {}² = {budget:.4}",
+                st.ffov_scale, st.roi_fraction, st.roi_scale
+            ),
+        ));
+    }
+    if let Some((w, h)) = sensor_size {
+        let r = streams.resolve(w, h);
+        for (key, v) in [
+            ("streams.ffov-scale", r.ffov_width.max(r.ffov_height)),
+            ("streams.roi-fraction", r.roi_output_width.max(r.roi_output_height)),
+        ] {
+            if v > u32::from(u16::MAX) {
+                return Err(ConfigError::key(
+                    file,
+                    key,
+                    format!("gives a {v}-pixel side; the USB protocol carries at most 65535"),
+                ));
+            }
+        }
+    }
+
+    let p = &raw.policy;
+    if p.history == 0 || p.history > 64 {
+        return Err(ConfigError::key(
+            file,
+            "policy.history",
+            format!("must be 1..=64 frames, got {}", p.history),
+        ));
+    }
+    let max_h = fovea_shm::MAX_PLAN_ENTRIES as u32;
+    if p.horizon == 0 || p.horizon > max_h {
+        return Err(ConfigError::key(
+            file,
+            "policy.horizon",
+            format!("must be 1..={max_h} frames, got {}", p.horizon),
+        ));
+    }
+    if p.replan_interval == 0 || p.replan_interval > p.horizon {
+        return Err(ConfigError::key(
+            file,
+            "policy.replan-interval",
+            format!(
+                "must be 1..=horizon ({}) frames so plans overlap, got {}",
+                p.horizon, p.replan_interval
+            ),
+        ));
+    }
+    let unit = |key: &str, xy: [f64; 2]| {
+        if xy.iter().all(|v| (0.0..=1.0).contains(v)) {
+            Ok((xy[0], xy[1]))
+        } else {
+            Err(ConfigError::key(file, key, format!("coordinates must be in [0, 1], got {xy:?}")))
+        }
+    };
+    let kind = match p.kind.as_str() {
+        "fixed" => PolicyKind::Fixed { centre: unit("policy.centre", p.centre)? },
+        "scripted" => {
+            if p.path.is_empty() {
+                return Err(ConfigError::key(file, "policy.path", "needs at least one waypoint"));
+            }
+            in_range(file, "policy.path-period-s", p.path_period_s, 0.0, 86_400.0)?;
+            let path =
+                p.path.iter().map(|xy| unit("policy.path", *xy)).collect::<Result<_, _>>()?;
+            PolicyKind::Scripted { path, period_s: p.path_period_s }
+        }
+        other => {
+            return Err(ConfigError::key(
+                file,
+                "policy.kind",
+                format!("unknown policy {other:?}; use fixed or scripted"),
+            ));
+        }
+    };
+
+    let sv = &raw.services;
+    if sv.max_subscribers == 0 || sv.max_subscribers > 64 {
+        return Err(ConfigError::key(
+            file,
+            "services.max-subscribers",
+            format!("must be 1..=64, got {}", sv.max_subscribers),
+        ));
+    }
+    let iceoryx2_config =
+        sv.iceoryx2_config.as_ref().map(|p| if p.is_relative() { base.join(p) } else { p.clone() });
+    if let Some(p) = &iceoryx2_config
+        && !p.is_file()
+    {
+        return Err(ConfigError::key(
+            file,
+            "services.iceoryx2-config",
+            format!("{} does not exist", p.display()),
+        ));
+    }
+    if !(100..=60_000).contains(&raw.stats.interval_ms) {
+        return Err(ConfigError::key(
+            file,
+            "stats.interval-ms",
+            format!("must be 100..=60000, got {}", raw.stats.interval_ms),
+        ));
+    }
+    if !(100..=600_000).contains(&raw.watchdog.stage_timeout_ms) {
+        return Err(ConfigError::key(
+            file,
+            "watchdog.stage-timeout-ms",
+            format!("must be 100..=600000, got {}", raw.watchdog.stage_timeout_ms),
+        ));
+    }
+    if raw.watchdog.stage_timeout_ms <= s.frame_timeout_ms {
+        return Err(ConfigError::key(
+            file,
+            "watchdog.stage-timeout-ms",
+            format!(
+                "must exceed sensor.frame-timeout-ms ({}), or a healthy wait for a frame looks like a hang",
+                s.frame_timeout_ms
+            ),
+        ));
+    }
+    if tracing_subscriber::EnvFilter::try_new(&raw.logging.level).is_err() {
+        return Err(ConfigError::key(
+            file,
+            "logging.level",
+            format!("not a valid filter: {:?}", raw.logging.level),
+        ));
+    }
+    let log_format = match raw.logging.format.as_str() {
+        "auto" => LogFormat::Auto,
+        "text" => LogFormat::Text,
+        "plain" => LogFormat::Plain,
+        other => {
+            return Err(ConfigError::key(
+                file,
+                "logging.format",
+                format!("unknown format {other:?}; use auto, text or plain"),
+            ));
+        }
+    };
+
+    Ok(DaemonConfig {
+        source: file.to_owned(),
+        camera,
+        camera_id: raw.camera.id,
+        driver,
+        sensor_size,
+        streams,
+        frame_timeout: std::time::Duration::from_millis(s.frame_timeout_ms),
+        control_timeout: std::time::Duration::from_millis(s.control_timeout_ms),
+        policy: PolicyConfig {
+            kind,
+            history: p.history,
+            horizon: p.horizon,
+            replan_interval: p.replan_interval,
+        },
+        max_subscribers: sv.max_subscribers as usize,
+        iceoryx2_config,
+        stats_interval: std::time::Duration::from_millis(raw.stats.interval_ms),
+        print_stats: raw.stats.print,
+        stage_timeout: std::time::Duration::from_millis(raw.watchdog.stage_timeout_ms),
+        log_level: raw.logging.level.clone(),
+        log_format,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<DaemonConfig, ConfigError> {
+        DaemonConfig::parse(text, "test.toml", Path::new("."))
+    }
+
+    #[test]
+    fn defaults_are_the_papers_simulation_setting() {
+        let c = parse("").unwrap();
+        assert_eq!(c, DaemonConfig { source: "test.toml".into(), ..DaemonConfig::defaults() });
+        assert_eq!(c.sensor_size, Some((1920, 1080)));
+        let s = c.streams.resolve(1920, 1080);
+        assert_eq!((s.ffov_width, s.ffov_height, s.roi_width, s.roi_height), (480, 270, 480, 270));
+        assert_eq!((s.roi_output_width, s.roi_output_height), (480, 270));
+        assert!((c.streams.pixel_budget() - 0.125).abs() < 1e-12);
+        assert!((resolved_budget(&s, 1920, 1080) - 0.125).abs() < 1e-12);
+        assert_eq!((c.policy.history, c.policy.horizon, c.policy.replan_interval), (4, 16, 8));
+    }
+
+    #[test]
+    fn the_200mp_profile_resolves() {
+        let c = parse("[sensor]\nwidth = 16384\nheight = 12288\nfps = 10\n").unwrap();
+        let s = c.streams.resolve(16384, 12288);
+        assert_eq!(
+            (s.ffov_width, s.ffov_height, s.roi_width, s.roi_height),
+            (4096, 3072, 4096, 3072)
+        );
+    }
+
+    #[test]
+    fn errors_name_the_key_and_the_reason() {
+        let cases: &[(&str, &str, &str)] = &[
+            ("[sensor]\nfsp = 30\n", "sensor.fsp", "unknown field `fsp`"),
+            ("[sensor]\nfps = \"fast\"\n", "sensor.fps", "invalid type"),
+            ("[sensor]\nfps = 0\n", "sensor.fps", "must be in (0, 1000]"),
+            ("[sensor]\nwidth = 20000\nheight = 10\n", "sensor.width", "1..=16384"),
+            ("[sensor]\nwidth = 200\n", "sensor.height", "missing"),
+            ("[sensor]\ndriver = \"v4l\"\n", "sensor.driver", "unknown driver"),
+            ("[sensor]\npixel-format = \"nv12\"\n", "sensor.pixel-format", "unknown format"),
+            ("[sensor.mock]\npacing = \"slow\"\n", "sensor.mock.pacing", "unknown pacing"),
+            ("[sensor.mock]\nplayers = 99\n", "sensor.mock", "objects requested"),
+            ("[sensor.usb]\nvid = 0x12345\n", "sensor.usb.vid", "0..=0xffff"),
+            ("[streams]\nffov-scale = 1.5\n", "streams.ffov-scale", "(0, 1]"),
+            ("[streams]\npixel-budget = 0.25\n", "streams.pixel-budget", "does not match"),
+            ("[policy]\nhorizon = 300\n", "policy.horizon", "1..=256"),
+            ("[policy]\nreplan-interval = 20\n", "policy.replan-interval", "so plans overlap"),
+            ("[policy]\nkind = \"learned\"\n", "policy.kind", "unknown policy"),
+            ("[policy]\npath = [[0.5, 2.0]]\n", "policy.path", "[0, 1]"),
+            ("[camera]\nname = \"bad name\"\n", "camera.name", "invalid camera name"),
+            ("[services]\nmax-subscribers = 0\n", "services.max-subscribers", "1..=64"),
+            (
+                "[services]\niceoryx2-config = \"nope.toml\"\n",
+                "services.iceoryx2-config",
+                "does not exist",
+            ),
+            ("[stats]\ninterval-ms = 1\n", "stats.interval-ms", "100..=60000"),
+            ("[watchdog]\nstage-timeout-ms = 200\n", "watchdog.stage-timeout-ms", "must exceed"),
+            ("[logging]\nformat = \"xml\"\n", "logging.format", "unknown format"),
+            ("[unknown]\n", "unknown", "unknown field `unknown`"),
+        ];
+        for (text, key, reason) in cases {
+            let e = parse(text).err().unwrap_or_else(|| panic!("{text:?} was accepted"));
+            assert_eq!(e.file, "test.toml");
+            assert_eq!(e.key.as_deref().unwrap_or(""), *key, "{text:?} gave {e}");
+            assert!(e.reason.contains(reason), "{text:?} gave {e}");
+            assert!(e.to_string().starts_with("test.toml: "), "{e}");
+        }
+    }
+
+    #[test]
+    fn syntax_errors_give_a_line() {
+        let e = parse("[sensor\n").unwrap_err();
+        assert!(e.reason.contains("line 1"), "{e}");
+        let e = parse("[sensor]\nfps = 30\nfsp = 1\n").unwrap_err();
+        assert!(e.reason.contains("line 3"), "{e}");
+    }
+
+    #[test]
+    fn the_hardware_receding_horizon_setting_is_accepted() {
+        let c = parse("[policy]\nhistory = 10\nhorizon = 200\nreplan-interval = 180\n").unwrap();
+        assert_eq!((c.policy.history, c.policy.horizon, c.policy.replan_interval), (10, 200, 180));
+    }
+
+    #[test]
+    fn the_shipped_configs_are_valid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if path.extension().is_some_and(|e| e == "toml") && name != "iceoryx2.toml" {
+                DaemonConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
+        }
+        assert!(n >= 2, "expected default.toml and the 200 MP profile");
+    }
+}

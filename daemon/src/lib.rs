@@ -1,0 +1,337 @@
+//! `fovead`, the fovea edge daemon, as a library: [`run`] is the whole daemon; the binary only
+//! parses arguments, sets up logging and signals, and calls it.
+//!
+//! # Threads
+//! - **capture** ([`capture`]): owns the sensor and the FFoV/ROI publishers; the driver writes
+//!   each frame into a loaned sample, the thread fills the header, sends and notifies; it applies
+//!   plans from the policy thread and reconnects when the sensor disappears.
+//! - **policy** ([`policy`]): subscribes to the FFoV stream like any client, replans every `T_a`
+//!   frames, sends plans to the capture thread (crossbeam) and publishes them.
+//! - **supervisor** (the caller of [`run`]): dead-node cleanup, stats publishing and the live
+//!   stats line, `sd_notify` readiness, status and watchdog.
+//!
+//! Only this crate knows about configuration files, signals, systemd and exit codes.
+
+pub mod capture;
+pub mod config;
+pub mod notify;
+pub mod policy;
+pub mod shared;
+pub mod shutdown;
+pub mod supervisor;
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use fovea_drivers::clock::monotonic_ns;
+use fovea_drivers::usb::{DeviceSettings, MockUsbDevice, UsbSensor, UsbSensorOptions};
+use fovea_drivers::{Sensor, SensorError};
+use fovea_shm::{Qos, Shm, ShmConfig, ShmError};
+
+pub use config::{ConfigError, DaemonConfig};
+pub use notify::{Notifier, RecordingNotifier, SdNotifier};
+pub use shutdown::Shutdown;
+
+use crate::capture::CaptureStage;
+use crate::config::DriverConfig;
+use crate::policy::{PlanGeometry, PolicyStage};
+use crate::shared::Shared;
+
+/// Why the daemon stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// The sensor could not be opened or configured.
+    #[error("opening the {driver} sensor: {source}")]
+    Sensor {
+        /// Driver.
+        driver: String,
+        /// Cause.
+        source: SensorError,
+    },
+    /// The sensor's size contradicts the configuration.
+    #[error("{0}")]
+    SensorMismatch(String),
+    /// Shared memory failed.
+    #[error(transparent)]
+    Shm(#[from] ShmError),
+    /// A stage stopped with an error.
+    #[error("{stage} stage failed: {reason}")]
+    Stage {
+        /// Stage name.
+        stage: &'static str,
+        /// Cause.
+        reason: String,
+    },
+    /// The mock scene settings are invalid.
+    #[error("mock sensor: {0}")]
+    Scene(#[from] fovea_scene::SceneError),
+    /// No first frame arrived in time.
+    #[error("no frame within {0:?} of start-up")]
+    NoFirstFrame(Duration),
+}
+
+/// Opens the configured sensor (the built-in mock device, or a USB device through libusb).
+///
+/// # Errors
+/// [`DaemonError::Sensor`] when the device is missing or refuses, [`DaemonError::Scene`] for
+/// invalid mock settings.
+pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonError> {
+    let options =
+        UsbSensorOptions { control_timeout: cfg.control_timeout, frame_timeout: cfg.frame_timeout };
+    match &cfg.driver {
+        DriverConfig::Mock { scene, pacing } => {
+            let mut settings = DeviceSettings::new(scene.clone());
+            settings.pacing = *pacing;
+            settings.max_fps = cfg.streams.fps.max(60.0);
+            let device = MockUsbDevice::new(settings)?;
+            let sensor = UsbSensor::open(device, options)
+                .map_err(|source| DaemonError::Sensor { driver: "mock".into(), source })?;
+            Ok(Box::new(sensor))
+        }
+        DriverConfig::Usb { vid, pid, serial } => open_usb(*vid, *pid, serial.clone(), options),
+    }
+}
+
+#[cfg(feature = "usb")]
+fn open_usb(
+    vid: u16,
+    pid: u16,
+    serial: Option<String>,
+    options: UsbSensorOptions,
+) -> Result<Box<dyn Sensor + Send>, DaemonError> {
+    let selector = fovea_driver_usb::UsbSelector { vid, pid, serial };
+    let driver = format!("usb {selector}");
+    let transport = fovea_driver_usb::RusbTransport::open(selector)
+        .map_err(|e| DaemonError::Sensor { driver: driver.clone(), source: e.into() })?;
+    let sensor = UsbSensor::open(transport, options)
+        .map_err(|source| DaemonError::Sensor { driver, source })?;
+    Ok(Box::new(sensor))
+}
+
+#[cfg(not(feature = "usb"))]
+fn open_usb(
+    vid: u16,
+    pid: u16,
+    _serial: Option<String>,
+    _options: UsbSensorOptions,
+) -> Result<Box<dyn Sensor + Send>, DaemonError> {
+    Err(DaemonError::Sensor {
+        driver: format!("usb {vid:04x}:{pid:04x}"),
+        source: SensorError::Invalid("this fovead was built without the `usb` feature".into()),
+    })
+}
+
+/// Runs the daemon until `shutdown` is requested: opens the configured sensor and reports to
+/// systemd through `$NOTIFY_SOCKET`.
+///
+/// # Errors
+/// [`DaemonError`] when start-up fails or a stage fails for good.
+pub fn run(config: &DaemonConfig, shutdown: Shutdown) -> Result<(), DaemonError> {
+    let sensor = open_sensor(config)?;
+    run_with(config, sensor, Box::new(SdNotifier::from_env()), shutdown)
+}
+
+/// [`run`] with the sensor and notifier supplied by the caller (tests, other front-ends).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(
+    config: &DaemonConfig,
+    mut sensor: Box<dyn Sensor + Send>,
+    mut notifier: Box<dyn Notifier>,
+    shutdown: Shutdown,
+) -> Result<(), DaemonError> {
+    let started = monotonic_ns();
+    let shm_config = ShmConfig { iceoryx2_config: config.iceoryx2_config.clone() };
+
+    // Resources of daemons and clients that died without cleaning up.
+    let iox_config = shm_config.load()?;
+    let removed = fovea_shm::admin::cleanup_dead_nodes(&iox_config)?;
+    if removed > 0 {
+        tracing::info!(removed, "cleaned up dead iceoryx2 nodes");
+    }
+
+    let info = sensor.info().clone();
+    if let Some((w, h)) = config.sensor_size
+        && (w, h) != (info.width, info.height)
+    {
+        return Err(DaemonError::SensorMismatch(format!(
+            "{}: sensor.width/height say {w}x{h} but the device reports {}x{}",
+            config.source, info.width, info.height
+        )));
+    }
+    let wanted = config.streams.resolve(info.width, info.height);
+    let streams = sensor
+        .configure(&wanted)
+        .map_err(|source| DaemonError::Sensor { driver: info.driver.to_owned(), source })?;
+    if streams != wanted {
+        tracing::warn!(?wanted, applied = ?streams, "the sensor applied a different stream configuration");
+    }
+    tracing::info!(
+        model = %info.model,
+        serial = %info.serial,
+        sensor = %format!("{}x{}", info.width, info.height),
+        ffov = %format!("{}x{}", streams.ffov_width, streams.ffov_height),
+        roi = %format!("{}x{} -> {}x{}", streams.roi_width, streams.roi_height, streams.roi_output_width, streams.roi_output_height),
+        format = streams.format.name(),
+        fps = streams.fps,
+        budget = config::resolved_budget(&streams, info.width, info.height),
+        "sensor configured"
+    );
+
+    let shared = Arc::new(Shared::new());
+    let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
+    let capture = CaptureStage {
+        camera: config.camera.clone(),
+        camera_id: config.camera_id,
+        shm: shm_config.clone(),
+        max_subscribers: config.max_subscribers,
+        sensor,
+        streams,
+        plans: plan_rx,
+        shared: Arc::clone(&shared),
+        shutdown: shutdown.clone(),
+    };
+    let policy = PolicyStage {
+        camera: config.camera.clone(),
+        camera_id: config.camera_id,
+        shm: shm_config.clone(),
+        max_subscribers: config.max_subscribers,
+        config: config.policy.clone(),
+        geometry: PlanGeometry {
+            sensor_width: info.width,
+            sensor_height: info.height,
+            roi_width: streams.roi_width,
+            roi_height: streams.roi_height,
+            fps: streams.fps,
+        },
+        max_targets: info.max_schedule_len.min(fovea_shm::MAX_PLAN_ENTRIES),
+        policy: policy::make_policy(&config.policy),
+        plans: plan_tx,
+        shared: Arc::clone(&shared),
+        shutdown: shutdown.clone(),
+    };
+    let spawn_err = |stage: &'static str| {
+        move |e: std::io::Error| DaemonError::Stage {
+            stage,
+            reason: format!("cannot spawn thread: {e}"),
+        }
+    };
+    let s1 = Arc::clone(&shared);
+    let capture_thread = std::thread::Builder::new()
+        .name("capture".into())
+        .spawn(move || {
+            if let Err(e) = capture.run() {
+                s1.set_fatal(format!("capture: {e}"));
+            }
+        })
+        .map_err(spawn_err("capture"))?;
+    let s2 = Arc::clone(&shared);
+    let policy_thread = std::thread::Builder::new()
+        .name("policy".into())
+        .spawn(move || {
+            if let Err(e) = policy.run() {
+                s2.set_fatal(format!("policy: {e}"));
+            }
+        })
+        .map_err(spawn_err("policy"))?;
+
+    let result = supervise(config, &shm_config, &shared, notifier.as_mut(), &shutdown, started);
+
+    shutdown.request();
+    notifier.stopping();
+    for (name, t) in [("capture", capture_thread), ("policy", policy_thread)] {
+        if t.join().is_err() {
+            tracing::error!(thread = name, "thread panicked");
+        }
+    }
+    if let Some(reason) = shared.fatal() {
+        return Err(DaemonError::Stage { stage: "daemon", reason });
+    }
+    result
+}
+
+/// The supervisor loop: readiness, stats, status and watchdog, until shutdown or a fatal error.
+fn supervise(
+    config: &DaemonConfig,
+    shm_config: &ShmConfig,
+    shared: &Shared,
+    notifier: &mut dyn Notifier,
+    shutdown: &Shutdown,
+    started: u64,
+) -> Result<(), DaemonError> {
+    let shm = Shm::new("fovead_stats", shm_config)?;
+    let stats_pub = shm.stats_publisher(&config.camera, Qos::stats(config.max_subscribers))?;
+    let watchdog_every = notifier.watchdog_timeout().map(|t| t / 2);
+    let tick = Duration::from_millis(50);
+    let first_frame_deadline = Duration::from_secs(30);
+    let mut ready = false;
+    let mut next_stats = started + config.stats_interval.as_nanos() as u64;
+    let mut next_watchdog = started;
+    let mut rates = supervisor::RateState::default();
+    let mut scratch = Vec::with_capacity(4096);
+    let mut was_hung = false;
+    while !shutdown.is_requested() {
+        std::thread::sleep(tick);
+        let now = monotonic_ns();
+        if shared.fatal().is_some() {
+            return Ok(()); // reported by the caller
+        }
+        if !ready {
+            if shared.first_frame.load(Ordering::Relaxed) {
+                ready = true;
+                notifier.ready();
+                notifier.status(&format!("{}: streaming", config.camera));
+                tracing::info!(
+                    after_ms = (now - started) / 1_000_000,
+                    "ready: first frame published"
+                );
+            } else if Duration::from_nanos(now - started) > first_frame_deadline {
+                return Err(DaemonError::NoFirstFrame(first_frame_deadline));
+            }
+        }
+        let hung = supervisor::hung_stages(shared, now, started, config.stage_timeout);
+        if !hung.is_empty() && !was_hung {
+            let names: Vec<&str> = hung.iter().map(|s| s.name()).collect();
+            tracing::error!(stages = ?names, "stage hung: withholding the watchdog");
+        }
+        was_hung = !hung.is_empty();
+        if let Some(every) = watchdog_every
+            && ready
+            && hung.is_empty()
+            && now >= next_watchdog
+        {
+            notifier.watchdog();
+            next_watchdog = now + every.as_nanos() as u64;
+        }
+        if now >= next_stats {
+            next_stats = now + config.stats_interval.as_nanos() as u64;
+            let latency = shared.take_latency(&mut scratch);
+            let stats =
+                supervisor::make_stats(shared, config.camera_id, now, started, &mut rates, latency);
+            stats_pub.publish(&stats)?;
+            let line = supervisor::status_line(config.camera.as_str(), &stats, &hung);
+            if ready {
+                notifier.status(&line);
+            }
+            if config.print_stats {
+                tracing::info!("{line}");
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn driver_and_wire_flags_agree() {
+        use fovea_drivers::flags as d;
+        use fovea_shm::wire::frame_flags as w;
+        assert_eq!(
+            [d::ROI_HELD, d::ROI_DEFAULT, d::RECONNECTED, d::CROP_HARDWARE, d::CROP_SOFTWARE],
+            [w::ROI_HELD, w::ROI_DEFAULT, w::RECONNECTED, w::CROP_HARDWARE, w::CROP_SOFTWARE]
+        );
+    }
+}

@@ -1,0 +1,200 @@
+//! State the stage threads share with the supervisor: counters, heartbeats, latencies.
+//! Everything is atomics or a short mutex; nothing allocates per frame.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+
+use fovea_drivers::SensorCounters;
+
+/// The stages the watchdog watches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Reads the sensor and publishes frames.
+    Capture = 0,
+    /// Plans ROIs.
+    Policy = 1,
+}
+
+impl Stage {
+    /// Every stage.
+    pub const ALL: [Stage; 2] = [Stage::Capture, Stage::Policy];
+
+    /// Name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Capture => "capture",
+            Stage::Policy => "policy",
+        }
+    }
+}
+
+/// Capture→publish latencies of the current interval (a fixed ring; older samples are
+/// overwritten when more than its capacity arrive in one interval).
+#[derive(Debug)]
+pub struct LatencyWindow {
+    samples: Box<[u64]>,
+    len: usize,
+    next: usize,
+}
+
+impl LatencyWindow {
+    /// Capacity of one interval's window.
+    const CAPACITY: usize = 4096;
+
+    fn new() -> Self {
+        Self { samples: vec![0; Self::CAPACITY].into_boxed_slice(), len: 0, next: 0 }
+    }
+
+    fn push(&mut self, v: u64) {
+        self.samples[self.next] = v;
+        self.next = (self.next + 1) % self.samples.len();
+        self.len = (self.len + 1).min(self.samples.len());
+    }
+
+    /// `(p50, p99)` of the window, and clears it. `(0, 0)` when empty.
+    pub fn take_percentiles(&mut self, scratch: &mut Vec<u64>) -> (u64, u64) {
+        scratch.clear();
+        scratch.extend_from_slice(&self.samples[..self.len]);
+        self.len = 0;
+        self.next = 0;
+        percentiles(scratch)
+    }
+}
+
+/// `(p50, p99)` of `v` (sorted in place), nearest-rank; `(0, 0)` when empty.
+pub fn percentiles(v: &mut [u64]) -> (u64, u64) {
+    if v.is_empty() {
+        return (0, 0);
+    }
+    v.sort_unstable();
+    let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+    (rank(0.50), rank(0.99))
+}
+
+/// Daemon state shared by all threads.
+#[derive(Debug)]
+pub struct Shared {
+    /// Frames published per stream `[ffov, roi]`.
+    pub frames: [AtomicU64; 2],
+    /// Last published sequence.
+    pub last_sequence: AtomicU64,
+    /// Samples sent while nobody subscribed.
+    pub undelivered: AtomicU64,
+    /// Plans published.
+    pub plans: AtomicU64,
+    /// Plans the sensor refused.
+    pub plan_errors: AtomicU64,
+    /// Mirrors of the sensor's counters.
+    pub dropped: AtomicU64,
+    /// Damaged frames discarded.
+    pub corrupt: AtomicU64,
+    /// Timed-out reads.
+    pub timeouts: AtomicU64,
+    /// Reconnections.
+    pub reconnects: AtomicU64,
+    /// `fovea_shm::wire::daemon_state` code.
+    pub state: AtomicU32,
+    /// Set when the first frame has been published.
+    pub first_frame: AtomicBool,
+    heartbeats: [AtomicU64; 2],
+    latency: Mutex<LatencyWindow>,
+    fatal: Mutex<Option<String>>,
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Shared {
+    /// All zero, state "starting".
+    pub fn new() -> Self {
+        Self {
+            frames: [AtomicU64::new(0), AtomicU64::new(0)],
+            last_sequence: AtomicU64::new(0),
+            undelivered: AtomicU64::new(0),
+            plans: AtomicU64::new(0),
+            plan_errors: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
+            corrupt: AtomicU64::new(0),
+            timeouts: AtomicU64::new(0),
+            reconnects: AtomicU64::new(0),
+            state: AtomicU32::new(fovea_shm::wire::daemon_state::STARTING),
+            first_frame: AtomicBool::new(false),
+            heartbeats: [AtomicU64::new(0), AtomicU64::new(0)],
+            latency: Mutex::new(LatencyWindow::new()),
+            fatal: Mutex::new(None),
+        }
+    }
+
+    /// Records that `stage` is alive at `now_ns`.
+    pub fn beat(&self, stage: Stage, now_ns: u64) {
+        self.heartbeats[stage as usize].store(now_ns, Ordering::Relaxed);
+    }
+
+    /// Last heartbeat of `stage` (0: never).
+    pub fn last_beat(&self, stage: Stage) -> u64 {
+        self.heartbeats[stage as usize].load(Ordering::Relaxed)
+    }
+
+    /// Records one capture→publish latency.
+    pub fn record_latency(&self, ns: u64) {
+        self.latency.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push(ns);
+    }
+
+    /// `(p50, p99)` of the latencies since the last call.
+    pub fn take_latency(&self, scratch: &mut Vec<u64>) -> (u64, u64) {
+        self.latency
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take_percentiles(scratch)
+    }
+
+    /// Copies the sensor's counters.
+    pub fn mirror(&self, c: &SensorCounters) {
+        self.dropped.store(c.dropped, Ordering::Relaxed);
+        self.corrupt.store(c.corrupt, Ordering::Relaxed);
+        self.timeouts.store(c.timeouts, Ordering::Relaxed);
+        self.reconnects.store(c.reconnects, Ordering::Relaxed);
+    }
+
+    /// A stage failed for good; the supervisor stops the daemon with this error.
+    pub fn set_fatal(&self, reason: String) {
+        let mut f = self.fatal.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if f.is_none() {
+            *f = Some(reason);
+        }
+    }
+
+    /// The first fatal error, if any.
+    pub fn fatal(&self) -> Option<String> {
+        self.fatal.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_nearest_rank() {
+        let mut v: Vec<u64> = (1..=100).rev().collect();
+        assert_eq!(percentiles(&mut v), (50, 99));
+        assert_eq!(percentiles(&mut []), (0, 0));
+        assert_eq!(percentiles(&mut [7]), (7, 7));
+    }
+
+    #[test]
+    fn latency_window_overwrites_and_clears() {
+        let s = Shared::new();
+        for i in 0..5000 {
+            s.record_latency(i);
+        }
+        let mut scratch = Vec::new();
+        let (p50, p99) = s.take_latency(&mut scratch);
+        assert_eq!(scratch.len(), 4096);
+        assert!(p50 > 2000 && p99 > 4800, "{p50} {p99}");
+        assert_eq!(s.take_latency(&mut scratch), (0, 0));
+    }
+}

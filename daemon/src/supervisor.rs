@@ -1,0 +1,139 @@
+//! The supervisor's decisions, kept pure so they are unit-tested without threads or clocks:
+//! when to pet the watchdog, what the status line says, and the statistics message.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use fovea_shm::Stats;
+use fovea_shm::wire::daemon_state;
+
+use crate::shared::{Shared, Stage};
+
+/// Stages that have not reported within `timeout` of `now_ns` (a stage that never reported
+/// counts as hung once `timeout` has passed since `started_ns`).
+pub fn hung_stages(shared: &Shared, now_ns: u64, started_ns: u64, timeout: Duration) -> Vec<Stage> {
+    let t = timeout.as_nanos() as u64;
+    Stage::ALL
+        .into_iter()
+        .filter(|&s| {
+            let last = shared.last_beat(s);
+            let reference = if last == 0 { started_ns } else { last };
+            now_ns.saturating_sub(reference) > t
+        })
+        .collect()
+}
+
+/// What the supervisor remembers between ticks to compute rates.
+#[derive(Debug, Clone, Default)]
+pub struct RateState {
+    last_ns: u64,
+    last_frames: [u64; 2],
+}
+
+/// Builds the statistics message for the interval ending at `now_ns`.
+pub fn make_stats(
+    shared: &Shared,
+    camera_id: u32,
+    now_ns: u64,
+    started_ns: u64,
+    rates: &mut RateState,
+    latency: (u64, u64),
+) -> Stats {
+    let frames =
+        [shared.frames[0].load(Ordering::Relaxed), shared.frames[1].load(Ordering::Relaxed)];
+    let dt = now_ns.saturating_sub(if rates.last_ns == 0 { started_ns } else { rates.last_ns });
+    let fps = |i: usize| {
+        if dt == 0 { 0.0 } else { (frames[i] - rates.last_frames[i]) as f64 * 1e9 / dt as f64 }
+    };
+    let s = Stats {
+        timestamp_ns: now_ns,
+        uptime_ns: now_ns.saturating_sub(started_ns),
+        camera_id,
+        state: shared.state.load(Ordering::Relaxed),
+        frames,
+        fps: [fps(0) as f32, fps(1) as f32],
+        dropped: shared.dropped.load(Ordering::Relaxed),
+        corrupt: shared.corrupt.load(Ordering::Relaxed),
+        timeouts: shared.timeouts.load(Ordering::Relaxed),
+        reconnects: shared.reconnects.load(Ordering::Relaxed),
+        plans: shared.plans.load(Ordering::Relaxed),
+        last_sequence: shared.last_sequence.load(Ordering::Relaxed),
+        publish_latency_p50_ns: latency.0,
+        publish_latency_p99_ns: latency.1,
+        undelivered: shared.undelivered.load(Ordering::Relaxed),
+        reserved: [0; 6],
+    };
+    rates.last_ns = now_ns;
+    rates.last_frames = frames;
+    s
+}
+
+/// Human-readable state name.
+pub fn state_name(code: u32) -> &'static str {
+    match code {
+        daemon_state::STARTING => "starting",
+        daemon_state::STREAMING => "streaming",
+        daemon_state::RECONNECTING => "reconnecting",
+        daemon_state::STOPPING => "stopping",
+        _ => "unknown",
+    }
+}
+
+/// The one-line status (`STATUS=` and the live stats log line).
+pub fn status_line(camera: &str, s: &Stats, hung: &[Stage]) -> String {
+    let mut line = format!(
+        "{camera}: {} | ffov {:.1} fps, roi {:.1} fps | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+        state_name(s.state),
+        s.fps[0],
+        s.fps[1],
+        s.last_sequence,
+        s.dropped,
+        s.corrupt,
+        s.timeouts,
+        s.reconnects,
+        s.plans,
+        s.publish_latency_p50_ns as f64 / 1e6,
+        s.publish_latency_p99_ns as f64 / 1e6,
+    );
+    if !hung.is_empty() {
+        let names: Vec<&str> = hung.iter().map(|s| s.name()).collect();
+        line.push_str(&format!(" | HUNG: {}", names.join(", ")));
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_stale_stage_withholds_the_watchdog() {
+        let s = Shared::new();
+        let timeout = Duration::from_millis(100);
+        // Nothing reported yet, but inside the grace period.
+        assert!(hung_stages(&s, 50 * MS, 0, timeout).is_empty());
+        assert_eq!(hung_stages(&s, 150 * MS, 0, timeout), vec![Stage::Capture, Stage::Policy]);
+        s.beat(Stage::Capture, 140 * MS);
+        s.beat(Stage::Policy, 140 * MS);
+        assert!(hung_stages(&s, 150 * MS, 0, timeout).is_empty());
+        s.beat(Stage::Capture, 300 * MS);
+        assert_eq!(hung_stages(&s, 300 * MS, 0, timeout), vec![Stage::Policy]);
+    }
+
+    #[test]
+    fn rates_over_the_interval() {
+        let s = Shared::new();
+        let mut r = RateState::default();
+        s.frames[0].store(30, Ordering::Relaxed);
+        s.frames[1].store(15, Ordering::Relaxed);
+        let st = make_stats(&s, 7, 1000 * MS, 0, &mut r, (1, 2));
+        assert_eq!((st.fps[0], st.fps[1], st.camera_id), (30.0, 15.0, 7));
+        s.frames[0].store(90, Ordering::Relaxed);
+        let st = make_stats(&s, 7, 3000 * MS, 0, &mut r, (0, 0));
+        assert_eq!(st.fps[0], 30.0);
+        assert_eq!(st.fps[1], 0.0);
+        assert!(status_line("cam", &st, &[Stage::Policy]).contains("HUNG: policy"));
+    }
+}
