@@ -264,6 +264,12 @@ fn supervise(
     let shm = Shm::new("fovead_stats", shm_config)?;
     let stats_pub = shm.stats_publisher(&config.camera, Qos::stats(config.max_subscribers))?;
     let watchdog_every = notifier.watchdog_timeout().map(|t| t / 2);
+    match watchdog_every {
+        Some(every) => {
+            tracing::info!(every_ms = every.as_millis() as u64, "systemd watchdog enabled")
+        }
+        None => tracing::debug!("no systemd watchdog"),
+    }
     let tick = Duration::from_millis(50);
     let first_frame_deadline = Duration::from_secs(30);
     let mut ready = false;

@@ -26,11 +26,14 @@ pub struct SdNotifier {
 }
 
 impl SdNotifier {
-    /// Reads `$WATCHDOG_USEC` (and `$WATCHDOG_PID`, which must be this process when set).
+    /// Reads `$WATCHDOG_USEC` (and `$WATCHDOG_PID`, which must be this process when set), as
+    /// `sd_watchdog_enabled(3)` does.
     pub fn from_env() -> Self {
-        let mut usec = 0u64;
-        let watchdog =
-            sd_notify::watchdog_enabled(false, &mut usec).then(|| Duration::from_micros(usec));
+        let watchdog = watchdog_from(
+            std::env::var("WATCHDOG_USEC").ok().as_deref(),
+            std::env::var("WATCHDOG_PID").ok().as_deref(),
+            std::process::id(),
+        );
         Self { watchdog, warned: false }
     }
 
@@ -58,6 +61,19 @@ impl Notifier for SdNotifier {
     }
     fn watchdog_timeout(&self) -> Option<Duration> {
         self.watchdog
+    }
+}
+
+/// The watchdog timeout from the values of `$WATCHDOG_USEC` and `$WATCHDOG_PID`: enabled when
+/// the timeout is a positive integer and the pid is unset or ours.
+pub fn watchdog_from(usec: Option<&str>, pid: Option<&str>, own_pid: u32) -> Option<Duration> {
+    let usec: u64 = usec?.trim().parse().ok().filter(|&u| u > 0)?;
+    match pid {
+        None => Some(Duration::from_micros(usec)),
+        Some(p) if p.trim().parse::<u32>().ok() == Some(own_pid) => {
+            Some(Duration::from_micros(usec))
+        }
+        Some(_) => None,
     }
 }
 
@@ -96,5 +112,21 @@ impl Notifier for RecordingNotifier {
     }
     fn watchdog_timeout(&self) -> Option<Duration> {
         self.watchdog
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn watchdog_environment() {
+        let s = Some(Duration::from_secs(5));
+        assert_eq!(watchdog_from(Some("5000000"), None, 7), s);
+        assert_eq!(watchdog_from(Some("5000000"), Some("7"), 7), s);
+        assert_eq!(watchdog_from(Some("5000000"), Some("8"), 7), None);
+        assert_eq!(watchdog_from(Some("0"), None, 7), None);
+        assert_eq!(watchdog_from(Some("x"), None, 7), None);
+        assert_eq!(watchdog_from(None, Some("7"), 7), None);
     }
 }

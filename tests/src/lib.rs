@@ -1,0 +1,242 @@
+//! Helpers for the system tests: locating the built binaries, private iceoryx2 domains, and
+//! daemon processes with captured logs.
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)] // test support fails loudly
+
+use std::io::{BufRead as _, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// A binary of this workspace, built next to the test executable
+/// (`target/<profile>/<name>`). The README's test command builds them first.
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(Path::parent).unwrap(); // target/<profile>/deps/.. 
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run `cargo build --workspace --bins` before the tests (the README's test command does)",
+        path.display()
+    );
+    path
+}
+
+/// A private iceoryx2 domain (own root path and prefix), removed with its /dev/shm files on drop.
+pub struct Domain {
+    pub dir: tempfile::TempDir,
+    pub iceoryx2_config: PathBuf,
+    prefix: String,
+}
+
+impl Domain {
+    pub fn new() -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let tag: String = dir
+            .path()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .collect();
+        let prefix = format!("fst{tag}_");
+        let root = dir.path().join("iox2");
+        std::fs::create_dir_all(&root).unwrap();
+        let iceoryx2_config = dir.path().join("iceoryx2.toml");
+        std::fs::write(
+            &iceoryx2_config,
+            format!("[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n", root.display()),
+        )
+        .unwrap();
+        Self { dir, iceoryx2_config, prefix }
+    }
+
+    /// Writes a daemon config: `body` plus a `[services]` section pointing at this domain.
+    pub fn daemon_config(&self, body: &str) -> PathBuf {
+        let path = self.dir.path().join("fovead.toml");
+        std::fs::write(
+            &path,
+            format!(
+                "{body}\n[services]\niceoryx2-config = \"{}\"\n",
+                self.iceoryx2_config.display()
+            ),
+        )
+        .unwrap();
+        path
+    }
+
+    /// Runs the `fovea` CLI in this domain.
+    pub fn fovea(&self, args: &[&str]) -> Output {
+        Command::new(bin("fovea"))
+            .args(args)
+            .env("FOVEA_IOX2_CONFIG", &self.iceoryx2_config)
+            .output()
+            .unwrap()
+    }
+
+    /// The shared-memory config of this domain for in-process clients.
+    pub fn shm_config(&self) -> fovea_shm::ShmConfig {
+        fovea_shm::ShmConfig::from_file(&self.iceoryx2_config)
+    }
+}
+
+impl Default for Domain {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    std::fs::remove_file(e.path()).ok();
+                }
+            }
+        }
+    }
+}
+
+/// A `fovead` process whose stderr is collected.
+pub struct Daemon {
+    child: Option<Child>,
+    log: Arc<Mutex<String>>,
+}
+
+impl Daemon {
+    pub fn spawn(config: &Path, envs: &[(&str, &str)]) -> Self {
+        let mut cmd = Command::new(bin("fovead"));
+        cmd.arg("--config").arg(config).stdout(Stdio::null()).stderr(Stdio::piped());
+        cmd.env("FOVEA_LOG", "info").env_remove("NOTIFY_SOCKET").env_remove("WATCHDOG_USEC");
+        for (k, v) in envs {
+            cmd.env(k, v);
+        }
+        let mut child = cmd.spawn().unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let log = Arc::new(Mutex::new(String::new()));
+        let sink = Arc::clone(&log);
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let mut l = sink.lock().unwrap();
+                l.push_str(&line);
+                l.push('\n');
+            }
+        });
+        Self { child: Some(child), log }
+    }
+
+    pub fn log(&self) -> String {
+        self.log.lock().unwrap().clone()
+    }
+
+    /// Waits until the log contains `needle`; panics with the log after `timeout`.
+    pub fn wait_for(&mut self, needle: &str, timeout: Duration) {
+        let start = Instant::now();
+        while start.elapsed() < timeout {
+            if self.log().contains(needle) {
+                return;
+            }
+            if let Some(status) = self.child.as_mut().unwrap().try_wait().unwrap() {
+                panic!("fovead exited ({status}) before logging {needle:?}:\n{}", self.log());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        panic!("fovead did not log {needle:?} within {timeout:?}:\n{}", self.log());
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().unwrap().id()
+    }
+
+    /// Sends `signal` (e.g. "TERM", "KILL").
+    pub fn signal(&self, signal: &str) {
+        let ok = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(self.pid().to_string())
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+
+    /// SIGTERM, then waits (up to `timeout`) for the exit status; returns it with the log.
+    pub fn terminate(mut self, timeout: Duration) -> (ExitStatus, String) {
+        self.signal("TERM");
+        let status = self.wait(timeout);
+        // Let the reader thread drain the pipe.
+        std::thread::sleep(Duration::from_millis(50));
+        (status, self.log())
+    }
+
+    /// Waits for the process to exit.
+    pub fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let start = Instant::now();
+        let child = self.child.as_mut().unwrap();
+        loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                return s;
+            }
+            if start.elapsed() > timeout {
+                child.kill().ok();
+                panic!("fovead did not exit within {timeout:?}:\n{}", self.log.lock().unwrap());
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take()
+            && c.try_wait().ok().flatten().is_none()
+        {
+            c.kill().ok();
+            c.wait().ok();
+        }
+    }
+}
+
+/// The mock scene of the default configuration (seed 1, 1920x1080, 30 fps).
+pub fn default_scene() -> fovea_scene::Scene {
+    fovea_scene::Scene::new(fovea_scene::SceneConfig::default()).unwrap()
+}
+
+/// Renders what the mock sensor sends for `sequence`, `window`, at `width × height` RGB.
+pub fn render_rgb(
+    scene: &fovea_scene::Scene,
+    sequence: u64,
+    window: fovea_scene::PixelRect,
+    width: u32,
+    height: u32,
+) -> Vec<u8> {
+    let mut buf = vec![0u8; (width * height * 3) as usize];
+    let mut img = fovea_scene::ImageMut {
+        data: &mut buf,
+        width,
+        height,
+        stride: width as usize * 3,
+        layout: fovea_scene::Layout::Rgb24,
+    };
+    scene.render(sequence, window, &mut img).unwrap();
+    buf
+}
+
+/// Decodes an 8-bit PNG: `(width, height, channels, pixels)`.
+pub fn read_png(path: &Path) -> (u32, u32, usize, Vec<u8>) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(BufReader::new(file)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    let channels = match info.color_type {
+        png::ColorType::Rgb => 3,
+        png::ColorType::Grayscale => 1,
+        other => panic!("unexpected colour type {other:?}"),
+    };
+    (info.width, info.height, channels, buf)
+}
+
+/// The default daemon configuration body used by the system tests (the shipped default, with
+/// quicker stats).
+pub const DEFAULT_BODY: &str = "[camera]\nname = \"mock0\"\n\n[stats]\ninterval-ms = 500\n";

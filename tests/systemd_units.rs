@@ -1,0 +1,126 @@
+//! The systemd and udev files: `systemd-analyze verify` on the unit (any warning fails), the
+//! sysusers.d and tmpfiles.d files applied to a scratch root by systemd's own tools, and the
+//! udev rule checked for shape and for the protocol's default ids.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use fovea_system_tests::bin;
+
+fn systemd_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../systemd")
+}
+
+fn tool(name: &str) -> PathBuf {
+    for dir in ["/usr/bin", "/bin", "/usr/sbin"] {
+        let p = Path::new(dir).join(name);
+        if p.is_file() {
+            return p;
+        }
+    }
+    panic!("{name} not found: install Debian's `systemd` package (the README's test command does)");
+}
+
+#[test]
+fn unit_passes_systemd_analyze_verify() {
+    // verify insists that ExecStart= binaries exist; point them at the freshly built fovead.
+    let dir = tempfile::tempdir().unwrap();
+    let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
+    assert!(unit.contains("ExecStart=/usr/bin/fovead "), "ExecStart must name /usr/bin/fovead");
+    let local = unit.replace("/usr/bin/fovead", bin("fovead").to_str().unwrap());
+    let path = dir.path().join("fovead.service");
+    std::fs::write(&path, local).unwrap();
+    let out = Command::new(tool("systemd-analyze")).arg("verify").arg(&path).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "systemd-analyze verify failed:\n{stderr}");
+    assert!(stderr.trim().is_empty(), "systemd-analyze verify warned:\n{stderr}");
+
+    for needed in [
+        "Type=notify",
+        "WatchdogSec=",
+        "Restart=on-failure",
+        "User=fovea",
+        "RemoveIPC=no",
+        "DeviceAllow=char-usb_device rw",
+        "DeviceAllow=char-video4linux rw",
+        "ReadWritePaths=/run/fovea",
+    ] {
+        assert!(unit.lines().any(|l| l.starts_with(needed)), "fovead.service lacks {needed}");
+    }
+    for forbidden in ["DynamicUser=yes", "PrivateDevices=yes", "RemoveIPC=yes", "PrivateIPC=yes"] {
+        assert!(!unit.contains(forbidden), "{forbidden} would break shared memory or devices");
+    }
+}
+
+#[test]
+fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
+    let root = tempfile::tempdir().unwrap();
+    let r = root.path();
+    std::fs::create_dir_all(r.join("etc")).unwrap();
+    std::fs::write(r.join("etc/group"), "video:x:44:\n").unwrap();
+    for (src, dest) in
+        [("fovea.sysusers", "usr/lib/sysusers.d"), ("fovea.tmpfiles", "usr/lib/tmpfiles.d")]
+    {
+        std::fs::create_dir_all(r.join(dest)).unwrap();
+        std::fs::copy(systemd_dir().join(src), r.join(dest).join("fovea.conf")).unwrap();
+    }
+    let out = Command::new(tool("systemd-sysusers"))
+        .arg(format!("--root={}", r.display()))
+        .arg("fovea.conf")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let passwd = std::fs::read_to_string(r.join("etc/passwd")).unwrap();
+    let group = std::fs::read_to_string(r.join("etc/group")).unwrap();
+    assert!(
+        passwd.lines().any(|l| l.starts_with("fovea:x:") && l.contains(":/var/lib/fovea:")),
+        "{passwd}"
+    );
+    assert!(group.lines().any(|l| l.starts_with("video:x:44:") && l.ends_with("fovea")), "{group}");
+
+    let out = Command::new(tool("systemd-tmpfiles"))
+        .arg(format!("--root={}", r.display()))
+        .arg("--create")
+        .arg("fovea.conf")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    use std::os::unix::fs::PermissionsExt as _;
+    let mode = |p: &str| std::fs::metadata(r.join(p)).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode("run/fovea"), 0o750);
+    assert_eq!(mode("run/fovea/iceoryx2"), 0o700);
+
+    // The shipped iceoryx2 config uses exactly that folder.
+    let iox = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/iceoryx2.toml"),
+    )
+    .unwrap();
+    assert!(iox.contains("root-path = \"/run/fovea/iceoryx2/\""), "{iox}");
+}
+
+#[test]
+fn udev_rule_matches_the_protocol_ids() {
+    let rules = std::fs::read_to_string(systemd_dir().join("70-fovea.rules")).unwrap();
+    let vid = format!("{:04x}", fovea_drivers::usb::protocol::DEFAULT_VID);
+    let pid = format!("{:04x}", fovea_drivers::usb::protocol::DEFAULT_PID);
+    let mut matched = false;
+    for line in rules.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')) {
+        // Every clause is KEY op "value" with a known operator.
+        for clause in line.split(", ") {
+            let ok = ["==", "!=", "+=", ":=", "="].iter().any(|op| {
+                clause
+                    .split_once(op)
+                    .is_some_and(|(k, v)| !k.is_empty() && v.starts_with('"') && v.ends_with('"'))
+            });
+            assert!(ok, "malformed udev clause {clause:?} in {line:?}");
+        }
+        if line.contains(&format!("ATTR{{idVendor}}==\"{vid}\""))
+            && line.contains(&format!("ATTR{{idProduct}}==\"{pid}\""))
+        {
+            assert!(line.contains("GROUP=\"fovea\"") && line.contains("MODE=\"0660\""), "{line}");
+            matched = true;
+        }
+    }
+    assert!(matched, "no rule for {vid}:{pid}");
+}
