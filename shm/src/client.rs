@@ -500,6 +500,27 @@ pub fn wait_any(sources: &[&dyn Listens], timeout: Duration) -> Result<Vec<bool>
     Ok(fired)
 }
 
+/// Takes with `take` until it yields something or `timeout` passes, sleeping on `listener` in
+/// between. A wake-up can be stale (its sample was already taken), so it loops to the deadline.
+fn wait_for<T>(
+    listener: &Listener<ipc::Service>,
+    name: &str,
+    timeout: Duration,
+    mut take: impl FnMut() -> Result<Option<T>, ShmError>,
+) -> Result<Option<T>, ShmError> {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(v) = take()? {
+            return Ok(Some(v));
+        }
+        let now = std::time::Instant::now();
+        if now >= deadline {
+            return Ok(None);
+        }
+        wait_event(listener, name, deadline - now)?;
+    }
+}
+
 /// Publishes one stream's frames: loan, fill in place, send (and notify).
 #[derive(Debug)]
 pub struct FramePublisher {
@@ -628,11 +649,7 @@ impl FrameSubscriber {
     /// # Errors
     /// [`ShmError::Transfer`].
     pub fn next(&self, timeout: Duration) -> Result<Option<Frame>, ShmError> {
-        if let Some(f) = self.try_next()? {
-            return Ok(Some(f));
-        }
-        wait_event(&self.listener, &self.name, timeout)?;
-        self.try_next()
+        wait_for(&self.listener, &self.name, timeout, || self.try_next())
     }
 
     /// The newest frame, discarding older queued ones; waits like [`next`](Self::next) when
@@ -764,11 +781,7 @@ impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> MessageSubscriber<T> {
     /// # Errors
     /// [`ShmError::Transfer`].
     pub fn next(&self, timeout: Duration) -> Result<Option<T>, ShmError> {
-        if let Some(m) = self.try_next()? {
-            return Ok(Some(m));
-        }
-        wait_event(&self.listener, &self.name, timeout)?;
-        self.try_next()
+        wait_for(&self.listener, &self.name, timeout, || self.try_next())
     }
 
     /// The listener, for a caller's `WaitSet`.

@@ -1,0 +1,89 @@
+//! A client in another language: `clients/python/fovea_subscribe.py`, written from
+//! docs/wire-format.md with the upstream `iceoryx2==0.10.0` wheel, receives frames from fovead;
+//! the header fields and the CRC-32 of its zero-copy pixel view match the renderer.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use fovea_scene::PixelRect;
+use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain, bin, default_scene, render_rgb};
+use serde_json::Value;
+
+/// A venv with exactly iceoryx2 0.10.0, made once next to the build output.
+fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("FOVEA_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let target = bin("fovead").parent().unwrap().parent().unwrap().to_path_buf();
+    let venv = target.join("pyvenv-iceoryx2-0.10.0");
+    let py = venv.join("bin/python");
+    let ok = Command::new(&py)
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        let s = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().unwrap();
+        assert!(s.success(), "python3 -m venv failed (Debian: apt-get install python3-venv)");
+        let s = Command::new(venv.join("bin/pip"))
+            .args(["install", "--quiet", "iceoryx2==0.10.0"])
+            .status()
+            .unwrap();
+        assert!(s.success(), "pip install iceoryx2==0.10.0 failed");
+    }
+    py
+}
+
+#[test]
+fn python_subscriber_receives_frames_that_match_the_renderer() {
+    let py = python();
+    let domain = Domain::new();
+    let config = domain.daemon_config(DEFAULT_BODY);
+    let mut daemon = Daemon::spawn(&config, &[]);
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../clients/python/fovea_subscribe.py");
+    let scene = default_scene();
+    for (stream, code) in [("roi", 2), ("ffov", 1)] {
+        let out = Command::new(&py)
+            .arg(&script)
+            .args(["--camera", "mock0", "--stream", stream, "--frames", "8", "--iceoryx2-config"])
+            .arg(&domain.iceoryx2_config)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "python client failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let frames: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(frames.len(), 8);
+        for f in &frames {
+            assert_eq!((f["camera"].as_str(), f["stream"].as_u64()), (Some("mock0"), Some(code)));
+            assert_eq!(f["pixel_format"], "RGB3");
+            let r: Vec<u32> =
+                f["roi"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+            let size: Vec<u32> =
+                f["size"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+            assert_eq!(f["bytes"].as_u64(), Some(u64::from(size[2] * size[1])));
+            let expect = render_rgb(
+                &scene,
+                f["driver_sequence"].as_u64().unwrap(),
+                PixelRect::new(r[0], r[1], r[2], r[3]),
+                size[0],
+                size[1],
+            );
+            assert_eq!(
+                f["crc32"].as_u64(),
+                Some(u64::from(crc32fast::hash(&expect))),
+                "frame {}",
+                f["sequence"]
+            );
+        }
+    }
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+}
