@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs what building (and, with `test`, testing) fovea needs on Debian 12. Idempotent:
+# installs only what is missing. Rust itself (cargo, rustc) must already be there.
+set -euo pipefail
+
+command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust first (https://rustup.rs)" >&2; exit 1; }
+
+need=()
+command -v cc >/dev/null || need+=(gcc libc6-dev)           # iceoryx2's and libusb's C parts
+if [[ "${1:-}" == "test" ]]; then
+  command -v systemd-analyze >/dev/null || need+=(systemd)   # systemd-analyze/-sysusers/-tmpfiles
+  command -v python3 >/dev/null || need+=(python3)
+  python3 -c 'import venv, ensurepip' 2>/dev/null || need+=(python3-venv)  # Python client test
+fi
+
+if ((${#need[@]})); then
+  sudo=""
+  [[ $(id -u) -ne 0 ]] && sudo="sudo"
+  echo "setup: installing ${need[*]}" >&2
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${need[@]}"
+fi
+
+[[ -d /dev/shm && -w /dev/shm ]] || { echo "setup: /dev/shm must exist and be writable (iceoryx2 shared memory)" >&2; exit 1; }
