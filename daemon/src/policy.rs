@@ -213,7 +213,7 @@ impl PolicyStage {
             }
             let code = self.policy.code();
             let camera_id = self.camera_id;
-            plan_pub.publish(|p| {
+            plan_pub.publish_with(|p| {
                 p.plan_id = plan_id;
                 p.source_sequence = seq;
                 p.created_timestamp_ns = monotonic_ns();

@@ -43,9 +43,29 @@ impl ShmConfig {
     /// # Errors
     /// [`ShmError::Config`] when the file is missing, unreadable or invalid.
     pub fn load(&self) -> Result<Config, ShmError> {
-        let Some(path) = &self.iceoryx2_config else { return Ok(Config::global_config().clone()) };
+        let Some(path) = &self.iceoryx2_config else {
+            // iceoryx2's own lookup, but without its warning when no file exists: the built-in
+            // defaults are a normal set-up for development.
+            return Ok(if default_config_exists() {
+                Config::global_config().clone()
+            } else {
+                tracing::debug!("no iceoryx2 config file; using iceoryx2's defaults");
+                Config::default()
+            });
+        };
         load_config(path)
     }
+}
+
+/// Whether one of the files iceoryx2 looks for exists (`./config/iceoryx2.toml`,
+/// `~/.config/iceoryx2/iceoryx2.toml`, `/etc/iceoryx2/iceoryx2.toml`).
+fn default_config_exists() -> bool {
+    let mut candidates =
+        vec![PathBuf::from("config/iceoryx2.toml"), PathBuf::from("/etc/iceoryx2/iceoryx2.toml")];
+    if let Some(home) = std::env::var_os("HOME") {
+        candidates.push(Path::new(&home).join(".config/iceoryx2/iceoryx2.toml"));
+    }
+    candidates.iter().any(|p| p.is_file())
 }
 
 fn load_config(path: &Path) -> Result<Config, ShmError> {
@@ -192,33 +212,7 @@ impl Shm {
     /// # Errors
     /// As [`frame_publisher`](Self::frame_publisher).
     pub fn plan_publisher(&self, camera: &CameraName, qos: Qos) -> Result<PlanPublisher, ShmError> {
-        let name = service_name(camera, Topic::Plan);
-        let service = self
-            .node
-            .service_builder(&svc_name(&name)?)
-            .publish_subscribe::<RoiPlan>()
-            .max_publishers(1)
-            .max_subscribers(qos.max_subscribers)
-            .subscriber_max_buffer_size(qos.buffer)
-            .subscriber_max_borrowed_samples(qos.borrowed)
-            .history_size(qos.history)
-            .enable_safe_overflow(true)
-            .max_nodes(qos.max_subscribers + 4)
-            .open_or_create()
-            .map_err(|e| ShmError::Service {
-                service: name.clone(),
-                op: "create",
-                reason: format!("{e:?}"),
-            })?;
-        let publisher = service
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(|e| port_err(&name, "publisher", e))?;
-        let event = self.event(&name, Some(qos.max_subscribers))?;
-        let notifier =
-            event.notifier_builder().create().map_err(|e| port_err(&name, "notifier", e))?;
-        Ok(PlanPublisher { publisher, notifier, _service: service, _event: event, name })
+        self.message_publisher(camera, Topic::Plan, qos)
     }
 
     /// A subscriber to `camera`'s plans.
@@ -229,14 +223,7 @@ impl Shm {
         &self,
         camera: &CameraName,
     ) -> Result<MessageSubscriber<RoiPlan>, ShmError> {
-        let name = service_name(camera, Topic::Plan);
-        let service = self
-            .node
-            .service_builder(&svc_name(&name)?)
-            .publish_subscribe::<RoiPlan>()
-            .open()
-            .map_err(|e| open_err(&name, e))?;
-        self.message_subscriber(name, service)
+        self.open_messages(camera, Topic::Plan)
     }
 
     /// The statistics publisher for `camera`.
@@ -248,11 +235,32 @@ impl Shm {
         camera: &CameraName,
         qos: Qos,
     ) -> Result<StatsPublisher, ShmError> {
-        let name = service_name(camera, Topic::Stats);
+        self.message_publisher(camera, Topic::Stats, qos)
+    }
+
+    /// A subscriber to `camera`'s statistics.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn stats_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<Stats>, ShmError> {
+        self.open_messages(camera, Topic::Stats)
+    }
+
+    /// Creates (or joins) a fixed-size message service and its publisher and notifier.
+    fn message_publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        camera: &CameraName,
+        topic: Topic,
+        qos: Qos,
+    ) -> Result<MessagePublisher<T>, ShmError> {
+        let name = service_name(camera, topic);
         let service = self
             .node
             .service_builder(&svc_name(&name)?)
-            .publish_subscribe::<Stats>()
+            .publish_subscribe::<T>()
             .max_publishers(1)
             .max_subscribers(qos.max_subscribers)
             .subscriber_max_buffer_size(qos.buffer)
@@ -274,22 +282,20 @@ impl Shm {
         let event = self.event(&name, Some(qos.max_subscribers))?;
         let notifier =
             event.notifier_builder().create().map_err(|e| port_err(&name, "notifier", e))?;
-        Ok(StatsPublisher { publisher, notifier, _service: service, _event: event, name })
+        Ok(MessagePublisher { publisher, notifier, _service: service, _event: event, name })
     }
 
-    /// A subscriber to `camera`'s statistics.
-    ///
-    /// # Errors
-    /// As [`frame_subscriber`](Self::frame_subscriber).
-    pub fn stats_subscriber(
+    /// Opens a fixed-size message service for receiving.
+    fn open_messages<T: core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         camera: &CameraName,
-    ) -> Result<MessageSubscriber<Stats>, ShmError> {
-        let name = service_name(camera, Topic::Stats);
+        topic: Topic,
+    ) -> Result<MessageSubscriber<T>, ShmError> {
+        let name = service_name(camera, topic);
         let service = self
             .node
             .service_builder(&svc_name(&name)?)
-            .publish_subscribe::<Stats>()
+            .publish_subscribe::<T>()
             .open()
             .map_err(|e| open_err(&name, e))?;
         self.message_subscriber(name, service)
@@ -693,18 +699,24 @@ impl FrameSubscriber {
     }
 }
 
-/// Publishes ROI plans.
+/// Publishes fixed-size messages (plans, statistics) and notifies after each.
 #[derive(Debug)]
-pub struct PlanPublisher {
-    publisher: Publisher<ipc::Service, RoiPlan, ()>,
+pub struct MessagePublisher<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
-    _service: PubSubFactory<ipc::Service, RoiPlan, ()>,
+    _service: PubSubFactory<ipc::Service, T, ()>,
     _event: EventFactory<ipc::Service>,
     name: String,
 }
 
-impl PlanPublisher {
-    /// Connects subscribers that joined since the last plan and hands them the last plans.
+/// The plan publisher.
+pub type PlanPublisher = MessagePublisher<RoiPlan>;
+/// The statistics publisher.
+pub type StatsPublisher = MessagePublisher<Stats>;
+
+impl<T: core::fmt::Debug + ZeroCopySend + 'static> MessagePublisher<T> {
+    /// Connects subscribers that joined since the last message and hands them the history
+    /// (sends do this implicitly; call it when messages are rare).
     ///
     /// # Errors
     /// [`ShmError::Transfer`].
@@ -712,47 +724,35 @@ impl PlanPublisher {
         self.publisher.update_connections().map_err(|e| transfer_err(&self.name, "connect", e))
     }
 
-    /// Fills a plan in place in shared memory with `fill`, sends it and notifies.
+    fn notify(&self, delivered: usize) -> Result<usize, ShmError> {
+        self.notifier.notify().map_err(|e| transfer_err(&self.name, "notify", e))?;
+        Ok(delivered)
+    }
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Default + 'static> MessagePublisher<T> {
+    /// Fills a message in place in shared memory (starting from `T::default()`) with `fill`,
+    /// sends it and notifies. Returns how many subscribers it reached.
     ///
     /// # Errors
     /// [`ShmError::Transfer`].
-    pub fn publish(&self, fill: impl FnOnce(&mut RoiPlan)) -> Result<usize, ShmError> {
+    pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, ShmError> {
         let mut sample = self.publisher.loan().map_err(|e| transfer_err(&self.name, "loan", e))?;
         fill(sample.payload_mut());
         let n = sample.send().map_err(|e| transfer_err(&self.name, "send", e))?;
-        self.notifier.notify().map_err(|e| transfer_err(&self.name, "notify", e))?;
-        Ok(n)
+        self.notify(n)
     }
 }
 
-/// Publishes statistics.
-#[derive(Debug)]
-pub struct StatsPublisher {
-    publisher: Publisher<ipc::Service, Stats, ()>,
-    notifier: Notifier<ipc::Service>,
-    _service: PubSubFactory<ipc::Service, Stats, ()>,
-    _event: EventFactory<ipc::Service>,
-    name: String,
-}
-
-impl StatsPublisher {
-    /// Connects subscribers that joined since the last message and hands them the last one.
+impl<T: core::fmt::Debug + ZeroCopySend + Copy + 'static> MessagePublisher<T> {
+    /// Sends a copy of `message` and notifies. Returns how many subscribers it reached.
     ///
     /// # Errors
     /// [`ShmError::Transfer`].
-    pub fn update_connections(&self) -> Result<(), ShmError> {
-        self.publisher.update_connections().map_err(|e| transfer_err(&self.name, "connect", e))
-    }
-
-    /// Sends `stats` and notifies.
-    ///
-    /// # Errors
-    /// [`ShmError::Transfer`].
-    pub fn publish(&self, stats: &Stats) -> Result<usize, ShmError> {
+    pub fn publish(&self, message: &T) -> Result<usize, ShmError> {
         let n =
-            self.publisher.send_copy(*stats).map_err(|e| transfer_err(&self.name, "send", e))?;
-        self.notifier.notify().map_err(|e| transfer_err(&self.name, "notify", e))?;
-        Ok(n)
+            self.publisher.send_copy(*message).map_err(|e| transfer_err(&self.name, "send", e))?;
+        self.notify(n)
     }
 }
 

@@ -34,8 +34,9 @@ pub mod services;
 pub mod wire;
 
 pub use client::{
-    Frame, FrameLoan, FramePublisher, FrameSubscriber, Listens, MessageSubscriber, PlanPublisher,
-    PublisherInfo, Shm, ShmConfig, StatsPublisher, TopicInfo, TypeInfo, wait_any,
+    Frame, FrameLoan, FramePublisher, FrameSubscriber, Listens, MessagePublisher,
+    MessageSubscriber, PlanPublisher, PublisherInfo, Shm, ShmConfig, StatsPublisher, TopicInfo,
+    TypeInfo, wait_any,
 };
 pub use error::ShmError;
 pub use services::{CameraName, Qos, Topic, service_name};

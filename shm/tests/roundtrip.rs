@@ -91,7 +91,7 @@ fn frames_plans_and_stats_round_trip() {
     assert_eq!((frame.header().sequence, skipped), (11, 1));
 
     plans
-        .publish(|p| {
+        .publish_with(|p| {
             p.plan_id = 5;
             p.count = 2;
             p.entries[1].target_sequence = 9;
