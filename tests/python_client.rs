@@ -3,41 +3,17 @@
 //! the header fields and the CRC-32 of its zero-copy pixel view match the renderer.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
 use fovea_scene::PixelRect;
-use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain, bin, default_scene, render_rgb};
+use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain, default_scene, render_rgb};
 use serde_json::Value;
-
-/// A venv with exactly iceoryx2 0.10.0, made once next to the build output.
-fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("FOVEA_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let target = bin("fovead").parent().unwrap().parent().unwrap().to_path_buf();
-    let venv = target.join("pyvenv-iceoryx2-0.10.0");
-    let py = venv.join("bin/python");
-    let ok = Command::new(&py)
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        let s = Command::new("python3").arg("-m").arg("venv").arg(&venv).status().unwrap();
-        assert!(s.success(), "python3 -m venv failed (Debian: apt-get install python3-venv)");
-        let s = Command::new(venv.join("bin/pip"))
-            .args(["install", "--quiet", "iceoryx2==0.10.0"])
-            .status()
-            .unwrap();
-        assert!(s.success(), "pip install iceoryx2==0.10.0 failed");
-    }
-    py
-}
 
 #[test]
 fn python_subscriber_receives_frames_that_match_the_renderer() {
-    let py = python();
+    let py = fovea_system_tests::python_tools();
     let domain = Domain::new();
     let config = domain.daemon_config(DEFAULT_BODY);
     let mut daemon = Daemon::spawn(&config, &[]);

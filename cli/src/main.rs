@@ -1,11 +1,13 @@
 //! `fovea`: inspect and record fovead's shared-memory streams.
 
 mod common;
+mod dataset;
 mod image;
 mod list;
 mod record;
 mod snapshot;
 mod stat;
+mod track;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -83,6 +85,72 @@ enum Command {
         #[arg(long, default_value_t = 5.0)]
         timeout: f64,
     },
+    /// The tracker on a MOTChallenge detection file (`frame,id,x,y,w,h,conf,...`).
+    Track {
+        /// Detections (MOT text format).
+        #[arg(long)]
+        det: PathBuf,
+        /// Output tracks (MOT text format).
+        #[arg(long)]
+        out: PathBuf,
+        /// SORT's published settings (IoU 0.3, max age 1, min hits 3) instead of the paper's.
+        #[arg(long)]
+        sort: bool,
+        /// Smallest IoU for a match (default 0.1, or 0.3 with --sort).
+        #[arg(long)]
+        min_iou: Option<f32>,
+        /// Frames a track survives unmatched (default 30, or 1 with --sort).
+        #[arg(long)]
+        max_age: Option<u32>,
+        /// Matches before a track is reported (default 3).
+        #[arg(long)]
+        min_hits: Option<u32>,
+        /// Kalman process noise variance (default 0.001).
+        #[arg(long)]
+        process_noise: Option<f32>,
+        /// Kalman measurement noise variance (default 0.01).
+        #[arg(long)]
+        measurement_noise: Option<f32>,
+    },
+    /// Training data rendered by the scene (no daemon needed).
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum DatasetCommand {
+    /// FFoV frames with YOLO labels (ball, player, referee, text) for the saliency detector.
+    Detector {
+        /// Output folder (images/, labels/, data.yaml).
+        #[arg(long)]
+        out: PathBuf,
+        /// Training images.
+        #[arg(long, default_value_t = 800)]
+        train: u32,
+        /// Validation images.
+        #[arg(long, default_value_t = 200)]
+        val: u32,
+        /// Seed of the data set.
+        #[arg(long, default_value_t = 2026)]
+        seed: u64,
+        /// Sensor width.
+        #[arg(long, default_value_t = 1920)]
+        width: u32,
+        /// Sensor height.
+        #[arg(long, default_value_t = 1080)]
+        height: u32,
+        /// FFoV scale.
+        #[arg(long, default_value_t = 0.25)]
+        scale: f64,
+        /// `detect` (four classes) or `obb` (text only, oriented boxes).
+        #[arg(long, value_enum, default_value_t = dataset::LabelKind::Detect)]
+        labels: dataset::LabelKind,
+    },
+}
+
+/// Offline commands (dataset, track) return before shared memory is opened.
+fn unreachable_offline() -> anyhow::Result<()> {
+    anyhow::bail!("internal: offline commands are handled before opening shared memory")
 }
 
 fn seconds(v: f64, what: &str) -> anyhow::Result<Duration> {
@@ -110,6 +178,67 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> anyhow::Result<()> {
     let stop = common::stop_flag()?;
+    if let Command::Dataset(DatasetCommand::Detector {
+        out,
+        train,
+        val,
+        seed,
+        width,
+        height,
+        scale,
+        labels,
+    }) = &args.command
+    {
+        let spec = dataset::DatasetSpec {
+            train: *train,
+            val: *val,
+            seed: *seed,
+            sensor: (*width, *height),
+            scale: *scale,
+            kind: *labels,
+        };
+        return dataset::run(&spec, out);
+    }
+    if let Command::Track {
+        det,
+        out,
+        sort,
+        min_iou,
+        max_age,
+        min_hits,
+        process_noise,
+        measurement_noise,
+    } = &args.command
+    {
+        let mut cfg = if *sort {
+            fovea_perception::TrackerConfig::sort()
+        } else {
+            fovea_perception::TrackerConfig::default()
+        };
+        if let Some(v) = min_iou {
+            cfg.min_iou = *v;
+        }
+        if let Some(v) = max_age {
+            cfg.max_age = *v;
+        }
+        if let Some(v) = min_hits {
+            cfg.min_hits = *v;
+        }
+        if let Some(v) = process_noise {
+            cfg.kalman.process_noise = *v;
+        }
+        if let Some(v) = measurement_noise {
+            cfg.kalman.measurement_noise = *v;
+        }
+        if !(0.0..=1.0).contains(&cfg.min_iou)
+            || cfg.kalman.process_noise <= 0.0
+            || cfg.kalman.measurement_noise <= 0.0
+        {
+            anyhow::bail!("--min-iou must be in [0, 1] and the noise variances positive");
+        }
+        track::run(det, out, cfg)?;
+        return Ok(());
+    }
     let shm = Shm::new("fovea_cli", &ShmConfig { iceoryx2_config: args.iceoryx2_config })?;
     match args.command {
         Command::List { json } => list::run(&shm, json),
@@ -133,5 +262,6 @@ fn run(args: Args) -> anyhow::Result<()> {
             let camera = common::resolve_camera(&shm, camera.as_deref())?;
             record::run(&shm, &camera, frames, &out, format, seconds(timeout, "--timeout")?, &stop)
         }
+        Command::Dataset(_) | Command::Track { .. } => unreachable_offline(),
     }
 }

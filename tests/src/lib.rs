@@ -240,3 +240,41 @@ pub fn read_png(path: &Path) -> (u32, u32, usize, Vec<u8>) {
 /// The default daemon configuration body used by the system tests (the shipped default, with
 /// quicker stats).
 pub const DEFAULT_BODY: &str = "[camera]\nname = \"mock0\"\n\n[stats]\ninterval-ms = 500\n";
+
+/// A Python with the pinned tools of `tests/tools/requirements.txt` (iceoryx2 0.10.0,
+/// motmetrics), made once under the build folder; `$FOVEA_PYTHON` overrides it.
+pub fn python_tools() -> PathBuf {
+    if let Some(p) = std::env::var_os("FOVEA_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let reqs = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/requirements.txt");
+    let wanted = std::fs::read_to_string(&reqs).unwrap();
+    let target = bin("fovead").parent().unwrap().parent().unwrap().to_path_buf();
+    let venv = target.join("pyvenv-tests");
+    let stamp = venv.join("fovea-requirements.txt");
+    let py = venv.join("bin/python");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(wanted.as_str()) {
+        // One process at a time builds the venv (the test binaries run one after another, but
+        // tests inside one binary run in parallel).
+        static LOCK: Mutex<()> = Mutex::new(());
+        let _guard = LOCK.lock().unwrap();
+        if std::fs::read_to_string(&stamp).ok().as_deref() != Some(wanted.as_str()) {
+            let s = Command::new("python3")
+                .arg("-m")
+                .arg("venv")
+                .arg("--clear")
+                .arg(&venv)
+                .status()
+                .unwrap();
+            assert!(s.success(), "python3 -m venv failed (Debian: apt-get install python3-venv)");
+            let s = Command::new(venv.join("bin/pip"))
+                .args(["install", "--quiet", "--disable-pip-version-check", "-r"])
+                .arg(&reqs)
+                .status()
+                .unwrap();
+            assert!(s.success(), "pip install -r {} failed", reqs.display());
+            std::fs::write(&stamp, &wanted).unwrap();
+        }
+    }
+    py
+}

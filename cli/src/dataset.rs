@@ -1,0 +1,223 @@
+//! `fovea dataset detector`: training data for the saliency detector, rendered by the
+//! project's own scene at the FFoV resolution, in the Ultralytics YOLO layout.
+//!
+//! Every image is one FFoV frame (the whole sensor at `--scale`) of a scene whose settings
+//! (seed, players, text patches) and frame time are drawn from `--seed`, so the data set is
+//! reproducible and no two images share a scene and time. Labels are the scene's ground truth:
+//! class indices 0 ball, 1 player, 2 referee, 3 text (`detect`), or text only as oriented
+//! boxes (`obb`).
+
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::{Context as _, bail};
+use fovea_scene::{GroundTruth, ImageMut, Layout, ObjectClass, PixelRect, Scene, SceneConfig};
+
+use crate::image::write_png;
+
+/// Label flavour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LabelKind {
+    /// Axis-aligned boxes of all four classes.
+    Detect,
+    /// Oriented boxes (four corners) of the text patches only, one class.
+    Obb,
+}
+
+/// What to generate.
+#[derive(Debug, Clone)]
+pub struct DatasetSpec {
+    /// Training images.
+    pub train: u32,
+    /// Validation images.
+    pub val: u32,
+    /// Seed of the whole set.
+    pub seed: u64,
+    /// Sensor size.
+    pub sensor: (u32, u32),
+    /// FFoV scale.
+    pub scale: f64,
+    /// Label flavour.
+    pub kind: LabelKind,
+}
+
+/// A box is kept when at least this fraction of it is inside the image.
+const MIN_VISIBLE: f32 = 0.4;
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The scene settings and frame of image `index`.
+pub fn image_scene(spec: &DatasetSpec, index: u64) -> (SceneConfig, u64) {
+    let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(31).wrapping_add(k)));
+    let cfg = SceneConfig {
+        seed: h(1),
+        sensor_width: spec.sensor.0,
+        sensor_height: spec.sensor.1,
+        fps: 30.0,
+        players: 6 + (h(2) % 17) as u32,
+        referees: 1 + (h(3) % 2) as u32,
+        ball: h(4) % 10 != 0,
+        text_patches: 2 + (h(5) % 9) as u32,
+    };
+    (cfg, h(6) % 100_000)
+}
+
+/// Label lines for `gt` in an image of the whole sensor (normalised coordinates).
+pub fn label_lines(gt: &[GroundTruth], sensor: (u32, u32), kind: LabelKind) -> Vec<String> {
+    let (sw, sh) = (sensor.0 as f32, sensor.1 as f32);
+    let mut out = Vec::new();
+    for g in gt {
+        if kind == LabelKind::Obb && g.class != ObjectClass::Text {
+            continue;
+        }
+        let b = g.bbox;
+        let (x0, y0) = (b.x.max(0.0), b.y.max(0.0));
+        let (x1, y1) = ((b.x + b.w).min(sw), (b.y + b.h).min(sh));
+        if x1 <= x0 || y1 <= y0 {
+            continue;
+        }
+        let visible = (x1 - x0) * (y1 - y0) / (b.w * b.h).max(1e-6);
+        if visible < MIN_VISIBLE {
+            continue;
+        }
+        match kind {
+            LabelKind::Detect => out.push(format!(
+                "{} {:.6} {:.6} {:.6} {:.6}",
+                g.class.index(),
+                (x0 + x1) / 2.0 / sw,
+                (y0 + y1) / 2.0 / sh,
+                (x1 - x0) / sw,
+                (y1 - y0) / sh
+            )),
+            LabelKind::Obb => {
+                let (a, b2, c, d) = (x0 / sw, y0 / sh, x1 / sw, y1 / sh);
+                out.push(format!("0 {a:.6} {b2:.6} {c:.6} {b2:.6} {c:.6} {d:.6} {a:.6} {d:.6}"));
+            }
+        }
+    }
+    out
+}
+
+/// Writes `images/{train,val}/*.png`, `labels/{train,val}/*.txt` and `data.yaml` into `out`.
+pub fn run(spec: &DatasetSpec, out: &Path) -> anyhow::Result<()> {
+    if spec.train == 0 || spec.val == 0 {
+        bail!("--train and --val must be at least 1");
+    }
+    let (w, h) = (
+        (f64::from(spec.sensor.0) * spec.scale).round() as u32,
+        (f64::from(spec.sensor.1) * spec.scale).round() as u32,
+    );
+    let mut pixels = vec![0u8; (w * h * 3) as usize];
+    let mut gt = Vec::new();
+    let total = u64::from(spec.train + spec.val);
+    let mut labels_written = [0usize; 4];
+    for split in ["train", "val"] {
+        std::fs::create_dir_all(out.join("images").join(split))?;
+        std::fs::create_dir_all(out.join("labels").join(split))?;
+    }
+    for index in 0..total {
+        let split = if index < u64::from(spec.train) { "train" } else { "val" };
+        let (cfg, seq) = image_scene(spec, index);
+        let scene = Scene::new(cfg).context("scene settings")?;
+        let mut img = ImageMut {
+            data: &mut pixels,
+            width: w,
+            height: h,
+            stride: w as usize * 3,
+            layout: Layout::Rgb24,
+        };
+        scene.render(seq, PixelRect::new(0, 0, spec.sensor.0, spec.sensor.1), &mut img)?;
+        scene.ground_truth(seq, &mut gt);
+        let name = format!("{index:06}");
+        write_png(&out.join("images").join(split).join(format!("{name}.png")), w, h, 3, &pixels)?;
+        let lines = label_lines(&gt, spec.sensor, spec.kind);
+        for l in &lines {
+            if let Some(c) = l.split(' ').next().and_then(|c| c.parse::<usize>().ok()) {
+                labels_written[c.min(3)] += 1;
+            }
+        }
+        let mut f =
+            std::fs::File::create(out.join("labels").join(split).join(format!("{name}.txt")))?;
+        for l in lines {
+            writeln!(f, "{l}")?;
+        }
+        if (index + 1) % 100 == 0 || index + 1 == total {
+            eprintln!("dataset: {}/{total} images", index + 1);
+        }
+    }
+    let names = match spec.kind {
+        LabelKind::Detect => "names:\n  0: ball\n  1: player\n  2: referee\n  3: text\n",
+        LabelKind::Obb => "names:\n  0: text\n",
+    };
+    std::fs::write(
+        out.join("data.yaml"),
+        format!(
+            "# fovea {kind:?} data set: {train} train + {val} val FFoV frames ({w}x{h}, {sw}x{sh} sensor at {scale}x), seed {seed}\npath: {path}\ntrain: images/train\nval: images/val\n{names}",
+            kind = spec.kind,
+            train = spec.train,
+            val = spec.val,
+            sw = spec.sensor.0,
+            sh = spec.sensor.1,
+            scale = spec.scale,
+            seed = spec.seed,
+            path = std::fs::canonicalize(out)?.display(),
+        ),
+    )?;
+    println!(
+        "wrote {total} images ({w}x{h}) to {}: labels ball {}, player {}, referee {}, text {}",
+        out.display(),
+        labels_written[0],
+        labels_written[1],
+        labels_written[2],
+        labels_written[3]
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_are_normalised_and_clipped() {
+        let gt = vec![
+            GroundTruth {
+                id: 1,
+                class: ObjectClass::Player,
+                bbox: fovea_scene::BoxF { x: 100.0, y: 50.0, w: 20.0, h: 60.0 },
+                text: None,
+            },
+            // Mostly outside: dropped.
+            GroundTruth {
+                id: 2,
+                class: ObjectClass::Player,
+                bbox: fovea_scene::BoxF { x: -18.0, y: 50.0, w: 20.0, h: 60.0 },
+                text: None,
+            },
+        ];
+        let lines = label_lines(&gt, (200, 100), LabelKind::Detect);
+        assert_eq!(lines, vec!["1 0.550000 0.800000 0.100000 0.600000"]);
+        assert!(label_lines(&gt, (200, 100), LabelKind::Obb).is_empty());
+    }
+
+    #[test]
+    fn images_get_distinct_scenes() {
+        let spec = DatasetSpec {
+            train: 10,
+            val: 2,
+            seed: 5,
+            sensor: (1920, 1080),
+            scale: 0.25,
+            kind: LabelKind::Detect,
+        };
+        let a = image_scene(&spec, 0);
+        let b = image_scene(&spec, 1);
+        assert_ne!(a.0.seed, b.0.seed);
+        assert_eq!(image_scene(&spec, 0), a);
+    }
+}

@@ -1,0 +1,25 @@
+//! Pure perception for fovea: saliency detection, tracking, motion prediction and scanpath
+//! policies.
+//!
+//! Nothing here reads a clock, spawns a thread or touches a file: frames, times (frame numbers)
+//! and models (ONNX bytes) are passed in, so every result can be replayed. The daemon's
+//! inference and policy threads, the evaluation harness and the `fovea track` command call it.
+//!
+//! # Layout
+//! - [`geometry`]: the box type.
+//! - [`detection`]: detections and NMS.
+//! - [`hungarian`]: minimum-cost assignment.
+//! - [`kalman`]: constant-velocity box filter.
+//! - [`tracker`]: association, birth/death, gap-filled history, prediction.
+//! - [`mot`]: MOTChallenge text files.
+
+pub mod detection;
+pub mod geometry;
+pub mod hungarian;
+pub mod kalman;
+pub mod mot;
+pub mod tracker;
+
+pub use detection::{Detection, NmsMode, nms};
+pub use geometry::BBox;
+pub use tracker::{HistoryEntry, Track, Tracker, TrackerConfig};

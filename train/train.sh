@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# One command to (re)train fovea's models. It makes its own venv (train/.venv), renders the
+# data set with the project's scene, trains, validates, exports ONNX into models/ and writes
+# the model card. CPU is fine (a few hours on 2 cores); a CUDA GPU is used when torch sees one.
+#
+#   train/train.sh detector        # YOLO-11n detect (ball, player, referee, text)
+#   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/.." && pwd)"
+what="${1:-detector}"
+
+if [[ ! -x "$here/.venv/bin/python" ]]; then
+  python3 -m venv "$here/.venv"
+fi
+"$here/.venv/bin/pip" install --quiet --upgrade pip
+"$here/.venv/bin/pip" install --quiet -r "$here/requirements.txt"
+
+(cd "$root" && cargo build --release --locked -p fovea_cli)
+export YOLO_CONFIG_DIR="$here/runs/.ultralytics" YOLO_OFFLINE=1
+
+case "$what" in
+  detector)
+    data="$here/data/detect"
+    "$root/target/release/fovea" dataset detector --out "$data" \
+      --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
+    cd "$here"
+    "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" \
+      --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw 288,480 --batch 16 \
+      --runs "$here/runs" --name fovea-yolo11n-det --out "$root/models/detector"
+    ;;
+  detector-obb)
+    data="$here/data/obb"
+    "$root/target/release/fovea" dataset detector --out "$data" \
+      --train "${TRAIN_IMAGES:-300}" --val "${VAL_IMAGES:-75}" --seed 2027 --labels obb
+    cd "$here"
+    "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" \
+      --epochs "${EPOCHS:-20}" --imgsz 480 --export-hw 288,480 --batch 16 \
+      --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector"
+    ;;
+  *)
+    echo "usage: train/train.sh detector|detector-obb" >&2
+    exit 2
+    ;;
+esac
