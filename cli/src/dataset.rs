@@ -1,11 +1,13 @@
 //! `fovea dataset detector`: training data for the saliency detector, rendered by the
 //! project's own scene at the FFoV resolution, in the Ultralytics YOLO layout.
 //!
-//! Every image is one FFoV frame (the whole sensor at `--scale`) of a scene whose settings
-//! (seed, players, text patches) and frame time are drawn from `--seed`, so the data set is
-//! reproducible and no two images share a scene and time. Labels are the scene's ground truth:
-//! class indices 0 ball, 1 player, 2 referee, 3 text (`detect`), or text only as oriented
-//! boxes (`obb`).
+//! Every image is a window of one scene (settings and frame time drawn from `--seed`, so the
+//! set is reproducible and no two images share a scene and time), rendered at the FFoV's output
+//! size. Half the images are FFoV frames proper (the whole sensor at `--scale`); the other half
+//! are windows at a random scale between `--scale` and 1 (full resolution), so the one detector
+//! serves both as the saliency detector on the FFoV and as the downstream detector on the
+//! full-resolution ROI. Labels are the scene's ground truth: class indices 0 ball, 1 player,
+//! 2 referee, 3 text (`detect`), or text only as oriented boxes (`obb`).
 
 use std::io::Write as _;
 use std::path::Path;
@@ -51,6 +53,22 @@ fn splitmix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The sensor window of image `index` (output size `w × h`): the whole sensor for even
+/// indices, a random window at a random scale in `[spec.scale, 1]` for odd ones.
+pub fn image_window(spec: &DatasetSpec, index: u64, w: u32, h: u32) -> PixelRect {
+    let (sw, sh) = spec.sensor;
+    if index % 2 == 0 {
+        return PixelRect::new(0, 0, sw, sh);
+    }
+    let r = |k: u64| (splitmix(spec.seed ^ splitmix(index.wrapping_mul(131).wrapping_add(k))) >> 11) as f64 / (1u64 << 53) as f64;
+    let scale = spec.scale + (1.0 - spec.scale) * r(1);
+    let ww = ((f64::from(w) / scale).round() as u32).clamp(1, sw);
+    let wh = ((f64::from(h) / scale).round() as u32).clamp(1, sh);
+    let x = (r(2) * f64::from(sw - ww)).round() as u32;
+    let y = (r(3) * f64::from(sh - wh)).round() as u32;
+    PixelRect::new(x, y, ww, wh)
+}
+
 /// The scene settings and frame of image `index`.
 pub fn image_scene(spec: &DatasetSpec, index: u64) -> (SceneConfig, u64) {
     let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(31).wrapping_add(k)));
@@ -67,15 +85,17 @@ pub fn image_scene(spec: &DatasetSpec, index: u64) -> (SceneConfig, u64) {
     (cfg, h(6) % 100_000)
 }
 
-/// Label lines for `gt` in an image of the whole sensor (normalised coordinates).
-pub fn label_lines(gt: &[GroundTruth], sensor: (u32, u32), kind: LabelKind) -> Vec<String> {
-    let (sw, sh) = (sensor.0 as f32, sensor.1 as f32);
+/// Label lines for `gt` in an image of the sensor window `window` (normalised coordinates).
+pub fn label_lines(gt: &[GroundTruth], window: PixelRect, kind: LabelKind) -> Vec<String> {
+    let (sw, sh) = (window.width as f32, window.height as f32);
     let mut out = Vec::new();
     for g in gt {
         if kind == LabelKind::Obb && g.class != ObjectClass::Text {
             continue;
         }
-        let b = g.bbox;
+        let mut b = g.bbox;
+        b.x -= window.x as f32;
+        b.y -= window.y as f32;
         let (x0, y0) = (b.x.max(0.0), b.y.max(0.0));
         let (x1, y1) = ((b.x + b.w).min(sw), (b.y + b.h).min(sh));
         if x1 <= x0 || y1 <= y0 {
@@ -131,11 +151,12 @@ pub fn run(spec: &DatasetSpec, out: &Path) -> anyhow::Result<()> {
             stride: w as usize * 3,
             layout: Layout::Rgb24,
         };
-        scene.render(seq, PixelRect::new(0, 0, spec.sensor.0, spec.sensor.1), &mut img)?;
+        let window = image_window(spec, index, w, h);
+        scene.render(seq, window, &mut img)?;
         scene.ground_truth(seq, &mut gt);
         let name = format!("{index:06}");
         write_png(&out.join("images").join(split).join(format!("{name}.png")), w, h, 3, &pixels)?;
-        let lines = label_lines(&gt, spec.sensor, spec.kind);
+        let lines = label_lines(&gt, window, spec.kind);
         for l in &lines {
             if let Some(c) = l.split(' ').next().and_then(|c| c.parse::<usize>().ok()) {
                 labels_written[c.min(3)] += 1;
@@ -157,7 +178,7 @@ pub fn run(spec: &DatasetSpec, out: &Path) -> anyhow::Result<()> {
     std::fs::write(
         out.join("data.yaml"),
         format!(
-            "# fovea {kind:?} data set: {train} train + {val} val FFoV frames ({w}x{h}, {sw}x{sh} sensor at {scale}x), seed {seed}\npath: {path}\ntrain: images/train\nval: images/val\n{names}",
+            "# fovea {kind:?} data set: {train} train + {val} val images ({w}x{h}; half FFoV frames of a {sw}x{sh} sensor at {scale}x, half windows at {scale}x-1x), seed {seed}\npath: {path}\ntrain: images/train\nval: images/val\n{names}",
             kind = spec.kind,
             train = spec.train,
             val = spec.val,
@@ -200,9 +221,12 @@ mod tests {
                 text: None,
             },
         ];
-        let lines = label_lines(&gt, (200, 100), LabelKind::Detect);
-        assert_eq!(lines, vec!["1 0.550000 0.800000 0.100000 0.600000"]);
-        assert!(label_lines(&gt, (200, 100), LabelKind::Obb).is_empty());
+        let lines = label_lines(&gt, PixelRect::new(0, 0, 200, 100), LabelKind::Detect);
+        assert_eq!(lines, vec!["1 0.550000 0.750000 0.100000 0.500000"]);
+        assert!(label_lines(&gt, PixelRect::new(0, 0, 200, 100), LabelKind::Obb).is_empty());
+        // In a window the box moves with it.
+        let lines = label_lines(&gt, PixelRect::new(90, 40, 100, 100), LabelKind::Detect);
+        assert_eq!(lines, vec!["1 0.200000 0.400000 0.200000 0.600000"]);
     }
 
     #[test]
@@ -219,5 +243,10 @@ mod tests {
         let b = image_scene(&spec, 1);
         assert_ne!(a.0.seed, b.0.seed);
         assert_eq!(image_scene(&spec, 0), a);
+        assert_eq!(image_window(&spec, 0, 480, 270), PixelRect::new(0, 0, 1920, 1080));
+        for i in (1..200).step_by(2) {
+            let w = image_window(&spec, i, 480, 270);
+            assert!(w.fits_in(1920, 1080) && w.width >= 480 && w.width <= 1920, "{w:?}");
+        }
     }
 }

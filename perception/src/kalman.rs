@@ -23,13 +23,14 @@ pub struct KalmanConfig {
     pub process_noise: f32,
     /// Measurement noise `r`: standard deviation, as a fraction of the box height.
     pub measurement_noise: f32,
-    /// Initial velocity standard deviation, as a multiple of `r` (unknown at birth).
+    /// Initial velocity standard deviation, as a multiple of `r`: unknown at birth, so the
+    /// default 100 allows one box height per frame.
     pub initial_velocity_factor: f32,
 }
 
 impl Default for KalmanConfig {
     fn default() -> Self {
-        Self { process_noise: 0.001, measurement_noise: 0.01, initial_velocity_factor: 10.0 }
+        Self { process_noise: 0.001, measurement_noise: 0.01, initial_velocity_factor: 100.0 }
     }
 }
 

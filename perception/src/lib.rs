@@ -14,10 +14,12 @@
 //! - [`mot`]: MOTChallenge text files.
 
 pub mod detection;
+pub mod detector;
 pub mod geometry;
 pub mod hungarian;
 pub mod kalman;
 pub mod mot;
+pub mod policy;
 pub mod tracker;
 
 pub use detection::{Detection, NmsMode, nms};
