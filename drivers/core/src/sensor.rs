@@ -129,9 +129,17 @@ pub struct StreamConfig {
     pub format: PixelFormat,
     /// Frame rate.
     pub fps: f64,
+    /// The ROI is read only every this many frames (0 and 1: every frame).
+    pub roi_period: u32,
 }
 
 impl StreamConfig {
+    /// Whether `stream` is on (a stream of size zero is off).
+    pub const fn enabled(&self, stream: StreamKind) -> bool {
+        let (w, _) = self.output_size(stream);
+        w != 0
+    }
+
     /// Bytes of one frame of `stream` (rows are packed: stride = width × bytes per pixel).
     pub fn frame_len(&self, stream: StreamKind) -> usize {
         let (w, h) = self.output_size(stream);

@@ -23,6 +23,7 @@ fn config() -> StreamConfig {
         roi_output_height: 270,
         format: PixelFormat::Rgb24,
         fps: 30.0,
+        roi_period: 0,
     }
 }
 

@@ -324,7 +324,9 @@ impl DeviceCore {
             f64::from(self.roi.x) + f64::from(self.roi.width) / 2.0,
             f64::from(self.roi.y) + f64::from(self.roi.height) / 2.0,
         );
-        self.roi = PixelRect::centred_at(cx, cy, s.roi_width, s.roi_height, w, h);
+        if s.roi_enabled() {
+            self.roi = PixelRect::centred_at(cx, cy, s.roi_width, s.roi_height, w, h);
+        }
         self.schedule.clear();
         self.setup = Some(s);
         Ok(())
@@ -383,6 +385,34 @@ impl DeviceCore {
         DeviceStatus { streaming: self.streaming, next_sequence: self.sequence, ..self.status }
     }
 
+    /// Moves past streams that are off or have no frame in this sequence (an ROI only every
+    /// `roi_period` frames).
+    fn skip_empty(&mut self) {
+        let Some(setup) = self.setup else { return };
+        // Each sequence takes two steps; a period of at most 255 frames bounds the search.
+        for _ in 0..2 * 256 + 2 {
+            let wanted = match self.next_stream {
+                StreamKind::Ffov => setup.ffov_enabled(),
+                StreamKind::Roi => setup.roi_in(self.sequence),
+            };
+            if wanted {
+                return;
+            }
+            match self.next_stream {
+                StreamKind::Ffov => self.next_stream = StreamKind::Roi,
+                StreamKind::Roi => {
+                    self.next_stream = StreamKind::Ffov;
+                    self.sequence += 1;
+                }
+            }
+        }
+    }
+
+    /// Whether the next stream to produce is the first of its sequence.
+    fn starts_sequence(&self) -> bool {
+        self.next_stream == StreamKind::Ffov || self.setup.is_some_and(|s| !s.ffov_enabled())
+    }
+
     /// Prepares the next bulk IN transfer if one is due at `now_ns`.
     pub fn poll(&mut self, now_ns: u64) -> Poll {
         if !self.streaming {
@@ -391,7 +421,8 @@ impl DeviceCore {
         if self.current.is_some() {
             return Poll::Ready;
         }
-        if self.next_stream == StreamKind::Ffov {
+        self.skip_empty();
+        if self.starts_sequence() {
             if self.settings.pacing == Pacing::Realtime {
                 let period = self.period_ns();
                 let due_at = self.epoch_ns + self.sequence * period;
@@ -404,6 +435,13 @@ impl DeviceCore {
                     let skip_to = newest - self.settings.fifo_frames;
                     self.status.dropped += skip_to - self.sequence;
                     self.sequence = skip_to;
+                    self.next_stream = StreamKind::Ffov;
+                    self.skip_empty();
+                    // Skipping may have landed on a sequence that is not due yet.
+                    let due_at = self.epoch_ns + self.sequence * period;
+                    if now_ns < due_at {
+                        return Poll::WaitUntil(due_at);
+                    }
                 }
                 self.frame_timestamp_ns = self.epoch_ns + self.sequence * period;
             } else {
@@ -558,6 +596,7 @@ mod tests {
             roi_output_height: 270,
             fps_milli: 30_000,
             format: PixelFormat::Rgb24,
+            roi_period: 0,
         }
     }
 
@@ -680,6 +719,45 @@ mod tests {
         assert_eq!(h.sequence, 8);
         assert_eq!(h.timestamp_ns, t0 + 8 * period);
         assert_eq!(d.status().dropped, 7);
+    }
+
+    #[test]
+    fn streams_can_be_off_and_the_roi_periodic() {
+        // Temporal downsampling: no FFoV, the whole sensor at full resolution every 4th frame.
+        let mut d = device(Pacing::FreeRunning);
+        let temporal = StreamSetup {
+            ffov_width: 0,
+            ffov_height: 0,
+            roi_width: 1920,
+            roi_height: 1080,
+            roi_output_width: 1920,
+            roi_output_height: 1080,
+            fps_milli: 30_000,
+            format: PixelFormat::Grey8,
+            roi_period: 4,
+        };
+        d.control_out(Request::SetStreams as u8, &temporal.encode(), 0).unwrap();
+        d.control_out(Request::Start as u8, &[], 0).unwrap();
+        let seqs: Vec<(StreamKind, u64)> =
+            (0..3).map(|_| next_frame(&mut d, 0)).map(|(h, _)| (h.stream, h.sequence)).collect();
+        assert_eq!(seqs, vec![(StreamKind::Roi, 0), (StreamKind::Roi, 4), (StreamKind::Roi, 8)]);
+        // Spatial downsampling: FFoV only.
+        let mut d = device(Pacing::FreeRunning);
+        let spatial = StreamSetup {
+            ffov_width: 679,
+            ffov_height: 382,
+            roi_width: 0,
+            roi_height: 0,
+            roi_output_width: 0,
+            roi_output_height: 0,
+            roi_period: 0,
+            ..setup()
+        };
+        d.control_out(Request::SetStreams as u8, &spatial.encode(), 0).unwrap();
+        d.control_out(Request::Start as u8, &[], 0).unwrap();
+        let seqs: Vec<(StreamKind, u64)> =
+            (0..3).map(|_| next_frame(&mut d, 0)).map(|(h, _)| (h.stream, h.sequence)).collect();
+        assert_eq!(seqs, vec![(StreamKind::Ffov, 0), (StreamKind::Ffov, 1), (StreamKind::Ffov, 2)]);
     }
 
     #[test]

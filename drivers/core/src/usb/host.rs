@@ -198,6 +198,9 @@ impl<T: UsbTransport> UsbSensor<T> {
             roi_output_height: wanted.roi_output_height,
             fps_milli: (wanted.fps * 1000.0).round() as u32,
             format: wanted.format,
+            roi_period: u8::try_from(wanted.roi_period).map_err(|_| {
+                SensorError::Invalid(format!("ROI period {} exceeds 255", wanted.roi_period))
+            })?,
         };
         let t = self.options.control_timeout;
         self.transport.control_out(control(Request::SetStreams, false), &setup.encode(), t)?;
@@ -213,6 +216,7 @@ impl<T: UsbTransport> UsbSensor<T> {
             roi_output_height: got.roi_output_height,
             format: got.format,
             fps: f64::from(got.fps_milli) / 1000.0,
+            roi_period: u32::from(got.roi_period),
         })
     }
 
@@ -301,7 +305,10 @@ impl<T: UsbTransport> UsbSensor<T> {
     fn check_against_config(&self, h: &FrameHeader) -> Result<(), ProtocolError> {
         let Some(cfg) = self.config else { return Ok(()) };
         let (w, hgt) = cfg.output_size(h.stream);
-        if (u32::from(h.width), u32::from(h.height)) != (w, hgt) || h.format != cfg.format {
+        if !cfg.enabled(h.stream)
+            || (u32::from(h.width), u32::from(h.height)) != (w, hgt)
+            || h.format != cfg.format
+        {
             return Err(ProtocolError::LengthMismatch {
                 stream: h.stream,
                 got: h.payload_len as usize,
@@ -429,9 +436,13 @@ impl<T: UsbTransport> Sensor for UsbSensor<T> {
         debug_assert_eq!(got, len);
 
         let sequence = header.sequence + self.sequence_offset;
-        if header.stream == StreamKind::Ffov {
+        // Drops are sequence gaps of the FFoV, or of the ROI when there is no FFoV.
+        let primary =
+            if cfg.enabled(StreamKind::Ffov) { StreamKind::Ffov } else { StreamKind::Roi };
+        let step = if primary == StreamKind::Roi { u64::from(cfg.roi_period.max(1)) } else { 1 };
+        if header.stream == primary {
             if let Some(prev) = self.last_ffov_sequence {
-                self.counters.dropped += sequence.saturating_sub(prev + 1);
+                self.counters.dropped += (sequence.saturating_sub(prev) / step).saturating_sub(1);
             }
             self.last_ffov_sequence = Some(sequence);
         }

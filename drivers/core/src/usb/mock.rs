@@ -302,6 +302,7 @@ mod tests {
             roi_output_height: 270,
             fps_milli: 30_000,
             format: PixelFormat::Grey8,
+            roi_period: 0,
         };
         let t = Duration::from_millis(100);
         d.control_out(out(Request::SetStreams), &setup.encode(), t).unwrap();

@@ -328,9 +328,28 @@ pub struct StreamSetup {
     pub fps_milli: u32,
     /// Pixel format.
     pub format: PixelFormat,
+    /// The ROI is read only in frames whose sequence is a multiple of this (0 and 1: every
+    /// frame). With a whole-sensor ROI and no FFoV this is the temporal-downsampling baseline.
+    pub roi_period: u8,
 }
 
 impl StreamSetup {
+    /// Whether the FFoV stream is on (its size is not zero).
+    pub fn ffov_enabled(&self) -> bool {
+        self.ffov_width != 0
+    }
+
+    /// Whether the ROI stream is on.
+    pub fn roi_enabled(&self) -> bool {
+        self.roi_width != 0
+    }
+
+    /// Whether frame `sequence` has an ROI.
+    pub fn roi_in(&self, sequence: u64) -> bool {
+        self.roi_enabled()
+            && (self.roi_period <= 1 || sequence.is_multiple_of(u64::from(self.roi_period)))
+    }
+
     /// Magic: `b"FVSS"`.
     pub const MAGIC: u32 = u32::from_le_bytes(*b"FVSS");
     /// Encoded size.
@@ -350,6 +369,7 @@ impl StreamSetup {
         put_u32(&mut b, 28, self.roi_output_height);
         put_u32(&mut b, 32, self.fps_milli);
         b[36] = format_code(self.format);
+        b[37] = self.roi_period;
         b
     }
 
@@ -372,19 +392,27 @@ impl StreamSetup {
             roi_output_height: u32_at(b, 28),
             fps_milli: u32_at(b, 32),
             format,
+            roi_period: b[37],
         };
-        for (what, v) in [
-            ("ffov width", s.ffov_width),
-            ("ffov height", s.ffov_height),
-            ("roi width", s.roi_width),
-            ("roi height", s.roi_height),
-            ("roi output width", s.roi_output_width),
-            ("roi output height", s.roi_output_height),
-            ("fps", s.fps_milli),
-        ] {
-            if v == 0 || v > 1 << 20 {
-                return Err(ProtocolError::BadField { what, value: u64::from(v) });
+        if s.fps_milli == 0 || s.fps_milli > 1 << 20 {
+            return Err(ProtocolError::BadField { what: "fps", value: u64::from(s.fps_milli) });
+        }
+        // A stream is off when all its sizes are zero, on when none is.
+        let groups: [(&str, &[u32]); 2] = [
+            ("ffov size", &[s.ffov_width, s.ffov_height]),
+            ("roi size", &[s.roi_width, s.roi_height, s.roi_output_width, s.roi_output_height]),
+        ];
+        for (what, sizes) in groups {
+            let zeros = sizes.iter().filter(|&&v| v == 0).count();
+            if (zeros != 0 && zeros != sizes.len()) || sizes.iter().any(|&v| v > 1 << 20) {
+                return Err(ProtocolError::BadField {
+                    what,
+                    value: u64::from(sizes.iter().copied().max().unwrap_or(0)),
+                });
             }
+        }
+        if !s.ffov_enabled() && !s.roi_enabled() {
+            return Err(ProtocolError::BadField { what: "streams (both off)", value: 0 });
         }
         Ok(s)
     }
@@ -874,8 +902,23 @@ mod tests {
             roi_output_height: 270,
             fps_milli: 30_000,
             format: PixelFormat::Grey8,
+            roi_period: 0,
         };
         assert_eq!(StreamSetup::decode(&s.encode()).unwrap(), s);
+        // A stream may be off (all sizes zero), never half off, and not both.
+        let off = StreamSetup { ffov_width: 0, ffov_height: 0, roi_period: 8, ..s };
+        assert_eq!(StreamSetup::decode(&off.encode()).unwrap(), off);
+        assert!(off.roi_in(16) && !off.roi_in(17));
+        let half = StreamSetup { ffov_height: 0, ..s };
+        assert!(StreamSetup::decode(&half.encode()).is_err());
+        let none = StreamSetup {
+            roi_width: 0,
+            roi_height: 0,
+            roi_output_width: 0,
+            roi_output_height: 0,
+            ..off
+        };
+        assert!(StreamSetup::decode(&none.encode()).is_err());
         let mut b = s.encode();
         b[8..12].copy_from_slice(&0u32.to_le_bytes());
         assert!(matches!(StreamSetup::decode(&b), Err(ProtocolError::BadField { .. })));
