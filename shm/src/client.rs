@@ -21,7 +21,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 
 use crate::error::ShmError;
 use crate::services::{CameraName, Qos, Topic, service_name};
-use crate::wire::{FrameHeader, RoiPlan, Stats};
+use crate::wire::{DetectionsMsg, FrameHeader, RoiPlan, Stats, TracksMsg};
 
 /// Where iceoryx2 keeps its resources.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -249,6 +249,52 @@ impl Shm {
         self.open_messages(camera, Topic::Stats)
     }
 
+    /// The detections publisher for `camera`.
+    ///
+    /// # Errors
+    /// As [`frame_publisher`](Self::frame_publisher).
+    pub fn detections_publisher(
+        &self,
+        camera: &CameraName,
+        qos: Qos,
+    ) -> Result<MessagePublisher<DetectionsMsg>, ShmError> {
+        self.message_publisher(camera, Topic::Detections, qos)
+    }
+
+    /// A subscriber to `camera`'s detections.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn detections_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<DetectionsMsg>, ShmError> {
+        self.open_messages(camera, Topic::Detections)
+    }
+
+    /// The tracks publisher for `camera`.
+    ///
+    /// # Errors
+    /// As [`frame_publisher`](Self::frame_publisher).
+    pub fn tracks_publisher(
+        &self,
+        camera: &CameraName,
+        qos: Qos,
+    ) -> Result<MessagePublisher<TracksMsg>, ShmError> {
+        self.message_publisher(camera, Topic::Tracks, qos)
+    }
+
+    /// A subscriber to `camera`'s tracks.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn tracks_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<TracksMsg>, ShmError> {
+        self.open_messages(camera, Topic::Tracks)
+    }
+
     /// Creates (or joins) a fixed-size message service and its publisher and notifier.
     fn message_publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
@@ -402,6 +448,18 @@ impl Shm {
             }
             Topic::Stats => {
                 let f = b.publish_subscribe::<Stats>().open().map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+            Topic::Detections => {
+                let f = b
+                    .publish_subscribe::<DetectionsMsg>()
+                    .open()
+                    .map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+            Topic::Tracks => {
+                let f =
+                    b.publish_subscribe::<TracksMsg>().open().map_err(|e| open_err(&name, e))?;
                 describe!(name, &f)
             }
         })

@@ -9,7 +9,8 @@
 //! # Layout
 //! - [`wire`]: `#[repr(C)]` types with versioned type names: [`FrameHeader`], [`RoiPlan`],
 //!   [`Stats`].
-//! - [`services`]: service names (`fovea/<camera>/{ffov,roi,plan,stats}`) and QoS.
+//! - [`services`]: service names (`fovea/<camera>/{ffov,roi,plan,stats,detections,tracks}`) and
+//!   QoS.
 //! - [`client`]: [`Shm`] (a node), publishers for the daemon and subscribers for clients.
 //! - [`admin`]: dead-node cleanup and service listing.
 //!
@@ -40,7 +41,10 @@ pub use client::{
 };
 pub use error::ShmError;
 pub use services::{CameraName, Qos, Topic, service_name};
-pub use wire::{FrameHeader, MAX_PLAN_ENTRIES, PlanEntry, RoiPlan, Stats, WireRect};
+pub use wire::{
+    DetectionsMsg, FrameHeader, MAX_DETECTIONS, MAX_PLAN_ENTRIES, MAX_TRACKS, PlanEntry, RoiPlan,
+    Stats, TracksMsg, WireDetection, WireRect, WireTrack,
+};
 
 /// The iceoryx2 release every participant must use.
 pub const ICEORYX2_VERSION: &str = "0.10.0";

@@ -16,11 +16,16 @@ pub enum Topic {
     Plan,
     /// Daemon statistics (`fovea.Stats.v1`).
     Stats,
+    /// Saliency detections of FFoV frames (`fovea.Detections.v1`).
+    Detections,
+    /// Tracked objects (`fovea.Tracks.v1`).
+    Tracks,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 4] = [Topic::Ffov, Topic::Roi, Topic::Plan, Topic::Stats];
+    pub const ALL: [Topic; 6] =
+        [Topic::Ffov, Topic::Roi, Topic::Plan, Topic::Stats, Topic::Detections, Topic::Tracks];
 
     /// Last component of the service name.
     pub const fn suffix(self) -> &'static str {
@@ -29,6 +34,8 @@ impl Topic {
             Topic::Roi => "roi",
             Topic::Plan => "plan",
             Topic::Stats => "stats",
+            Topic::Detections => "detections",
+            Topic::Tracks => "tracks",
         }
     }
 
@@ -106,6 +113,11 @@ impl Qos {
     /// commanded the frames it is about to see).
     pub const fn plans(max_subscribers: usize) -> Self {
         Self { max_subscribers, buffer: 8, borrowed: 2, history: 4 }
+    }
+
+    /// Detections and tracks: four deep, the last one replayed.
+    pub const fn perception(max_subscribers: usize) -> Self {
+        Self { max_subscribers, buffer: 4, borrowed: 2, history: 1 }
     }
 
     /// Statistics: the last message replayed.

@@ -212,6 +212,141 @@ impl RoiPlan {
     }
 }
 
+/// Most detections one [`DetectionsMsg`] carries.
+pub const MAX_DETECTIONS: usize = 128;
+/// Most tracks one [`TracksMsg`] carries.
+pub const MAX_TRACKS: usize = 64;
+
+/// One detection, in sensor pixels.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.Detection.v1")]
+pub struct WireDetection {
+    /// Left.
+    pub x1: f32,
+    /// Top.
+    pub y1: f32,
+    /// Right.
+    pub x2: f32,
+    /// Bottom.
+    pub y2: f32,
+    /// Confidence.
+    pub score: f32,
+    /// Class index (0 ball, 1 player, 2 referee, 3 text for the shipped model).
+    pub class: u32,
+    /// Rotation of an oriented box, radians (0 for axis-aligned detections).
+    pub angle: f32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// The saliency detections of one FFoV frame: the payload of `fovea/<camera>/detections`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.Detections.v1")]
+pub struct DetectionsMsg {
+    /// Sequence of the FFoV frame.
+    pub sequence: u64,
+    /// Its capture time, CLOCK_MONOTONIC ns.
+    pub capture_timestamp_ns: u64,
+    /// Time the detector took on it, ns.
+    pub inference_ns: u64,
+    /// Camera id.
+    pub camera_id: u32,
+    /// Valid entries.
+    pub count: u32,
+    /// Zero.
+    pub reserved: [u64; 4],
+    /// `count` detections, in sensor pixels.
+    pub detections: [WireDetection; MAX_DETECTIONS],
+}
+
+impl Default for DetectionsMsg {
+    fn default() -> Self {
+        Self {
+            sequence: 0,
+            capture_timestamp_ns: 0,
+            inference_ns: 0,
+            camera_id: 0,
+            count: 0,
+            reserved: [0; 4],
+            detections: [WireDetection::default(); MAX_DETECTIONS],
+        }
+    }
+}
+
+impl DetectionsMsg {
+    /// The valid detections.
+    pub fn detections(&self) -> &[WireDetection] {
+        &self.detections[..(self.count as usize).min(MAX_DETECTIONS)]
+    }
+}
+
+/// One tracked object, in sensor pixels.
+#[repr(C)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.Track.v1")]
+pub struct WireTrack {
+    /// Track id (never reused within a daemon run).
+    pub id: u64,
+    /// Filtered box: left.
+    pub x1: f32,
+    /// Top.
+    pub y1: f32,
+    /// Right.
+    pub x2: f32,
+    /// Bottom.
+    pub y2: f32,
+    /// Centre velocity, sensor pixels per frame, x.
+    pub vx: f32,
+    /// Centre velocity, y.
+    pub vy: f32,
+    /// Score of the last matched detection.
+    pub score: f32,
+    /// Class of the last matched detection.
+    pub class: u32,
+    /// Matched detections so far.
+    pub hits: u32,
+    /// Frames since the last match (0: matched in this frame).
+    pub frames_since_update: u32,
+}
+
+/// The tracker's state after one FFoV frame: the payload of `fovea/<camera>/tracks`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("fovea.Tracks.v1")]
+pub struct TracksMsg {
+    /// Sequence of the frame the tracker was last updated with.
+    pub sequence: u64,
+    /// Camera id.
+    pub camera_id: u32,
+    /// Valid entries.
+    pub count: u32,
+    /// Zero.
+    pub reserved: [u64; 2],
+    /// `count` confirmed tracks.
+    pub tracks: [WireTrack; MAX_TRACKS],
+}
+
+impl Default for TracksMsg {
+    fn default() -> Self {
+        Self {
+            sequence: 0,
+            camera_id: 0,
+            count: 0,
+            reserved: [0; 2],
+            tracks: [WireTrack::default(); MAX_TRACKS],
+        }
+    }
+}
+
+impl TracksMsg {
+    /// The valid tracks.
+    pub fn tracks(&self) -> &[WireTrack] {
+        &self.tracks[..(self.count as usize).min(MAX_TRACKS)]
+    }
+}
+
 /// Daemon state codes in [`Stats::state`].
 pub mod daemon_state {
     /// Starting up.
@@ -259,8 +394,14 @@ pub struct Stats {
     pub publish_latency_p99_ns: u64,
     /// Samples that found no subscriber to deliver to, since start.
     pub undelivered: u64,
+    /// Detector time per FFoV frame over the last interval, p50, ns (0: no detector).
+    pub inference_p50_ns: u64,
+    /// Detector time, p99, ns.
+    pub inference_p99_ns: u64,
+    /// FFoV frames the detector processed since start.
+    pub detected_frames: u64,
     /// Zero.
-    pub reserved: [u64; 6],
+    pub reserved: [u64; 3],
 }
 
 // Layout freeze: these fail to compile if a field moves. docs/wire-format.md lists the same.
@@ -314,7 +455,31 @@ const _: () = {
     assert!(offset_of!(Stats, publish_latency_p50_ns) == 96);
     assert!(offset_of!(Stats, publish_latency_p99_ns) == 104);
     assert!(offset_of!(Stats, undelivered) == 112);
-    assert!(offset_of!(Stats, reserved) == 120);
+    assert!(offset_of!(Stats, inference_p50_ns) == 120);
+    assert!(offset_of!(Stats, inference_p99_ns) == 128);
+    assert!(offset_of!(Stats, detected_frames) == 136);
+    assert!(offset_of!(Stats, reserved) == 144);
+    assert!(size_of::<WireDetection>() == 32 && align_of::<WireDetection>() == 4);
+    assert!(offset_of!(WireDetection, score) == 16);
+    assert!(offset_of!(WireDetection, class) == 20);
+    assert!(offset_of!(WireDetection, angle) == 24);
+    assert!(
+        size_of::<DetectionsMsg>() == 64 + 32 * MAX_DETECTIONS && align_of::<DetectionsMsg>() == 8
+    );
+    assert!(offset_of!(DetectionsMsg, inference_ns) == 16);
+    assert!(offset_of!(DetectionsMsg, camera_id) == 24);
+    assert!(offset_of!(DetectionsMsg, count) == 28);
+    assert!(offset_of!(DetectionsMsg, detections) == 64);
+    assert!(size_of::<WireTrack>() == 48 && align_of::<WireTrack>() == 8);
+    assert!(offset_of!(WireTrack, x1) == 8);
+    assert!(offset_of!(WireTrack, vx) == 24);
+    assert!(offset_of!(WireTrack, score) == 32);
+    assert!(offset_of!(WireTrack, class) == 36);
+    assert!(offset_of!(WireTrack, hits) == 40);
+    assert!(offset_of!(WireTrack, frames_since_update) == 44);
+    assert!(size_of::<TracksMsg>() == 32 + 48 * MAX_TRACKS && align_of::<TracksMsg>() == 8);
+    assert!(offset_of!(TracksMsg, count) == 12);
+    assert!(offset_of!(TracksMsg, tracks) == 32);
 };
 
 #[cfg(test)]
