@@ -138,8 +138,9 @@ fn daemon_and_client_processes_stream_the_planned_rendered_frames() {
     let snap = domain.dir.path().join("snap");
     let s = domain.fovea(&["snapshot", "--out", snap.to_str().unwrap()]);
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
-    let pair: Vec<Value> =
+    let doc: Value =
         serde_json::from_slice(&std::fs::read(snap.join("snapshot.json")).unwrap()).unwrap();
+    let pair = doc["frames"].as_array().unwrap();
     assert_eq!(u(&pair[0], "sequence"), u(&pair[1], "sequence"));
     check_pixels(&snap, &pair[1]);
     let (w, h, ch, _) = read_png(&snap.join("ffov.png"));

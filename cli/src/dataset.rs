@@ -57,10 +57,13 @@ fn splitmix(mut z: u64) -> u64 {
 /// indices, a random window at a random scale in `[spec.scale, 1]` for odd ones.
 pub fn image_window(spec: &DatasetSpec, index: u64, w: u32, h: u32) -> PixelRect {
     let (sw, sh) = spec.sensor;
-    if index % 2 == 0 {
+    if index.is_multiple_of(2) {
         return PixelRect::new(0, 0, sw, sh);
     }
-    let r = |k: u64| (splitmix(spec.seed ^ splitmix(index.wrapping_mul(131).wrapping_add(k))) >> 11) as f64 / (1u64 << 53) as f64;
+    let r = |k: u64| {
+        (splitmix(spec.seed ^ splitmix(index.wrapping_mul(131).wrapping_add(k))) >> 11) as f64
+            / (1u64 << 53) as f64
+    };
     let scale = spec.scale + (1.0 - spec.scale) * r(1);
     let ww = ((f64::from(w) / scale).round() as u32).clamp(1, sw);
     let wh = ((f64::from(h) / scale).round() as u32).clamp(1, sh);

@@ -84,6 +84,9 @@ struct DaemonReport {
     plans: u64,
     publish_latency_p50_ms: f64,
     publish_latency_p99_ms: f64,
+    detector_p50_ms: Option<f64>,
+    detector_p99_ms: Option<f64>,
+    detected_frames: u64,
 }
 
 fn report(name: &'static str, w: &mut StreamWindow, secs: f64) -> StreamReport {
@@ -170,6 +173,11 @@ pub fn run(
                     plans: s.plans,
                     publish_latency_p50_ms: s.publish_latency_p50_ns as f64 / 1e6,
                     publish_latency_p99_ms: s.publish_latency_p99_ns as f64 / 1e6,
+                    detector_p50_ms: (s.detected_frames > 0)
+                        .then(|| s.inference_p50_ns as f64 / 1e6),
+                    detector_p99_ms: (s.detected_frames > 0)
+                        .then(|| s.inference_p99_ns as f64 / 1e6),
+                    detected_frames: s.detected_frames,
                 }),
             };
             print_report(&r, json)?;
@@ -221,6 +229,18 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
             d.publish_latency_p99_ms
         ),
         None => println!("  daemon: no statistics yet"),
+    }
+    match &r.daemon {
+        Some(DaemonReport {
+            detector_p50_ms: Some(p50),
+            detector_p99_ms: Some(p99),
+            detected_frames,
+            ..
+        }) => println!(
+            "  inference: detector p50 {p50:.1} ms p99 {p99:.1} ms ({detected_frames} FFoV frames so far); control delay is per plan, above"
+        ),
+        Some(_) => println!("  inference: no detector configured"),
+        None => {}
     }
     Ok(())
 }

@@ -34,10 +34,11 @@ pub enum CaptureError {
     Sensor(#[from] SensorError),
 }
 
-/// A [`FrameSink`] that hands out loaned samples of the two frame publishers.
+/// A [`FrameSink`] that hands out loaned samples of the frame publishers (a stream that is
+/// off has none).
 struct ShmSink<'p> {
-    ffov: &'p FramePublisher,
-    roi: &'p FramePublisher,
+    ffov: Option<&'p FramePublisher>,
+    roi: Option<&'p FramePublisher>,
     pending: Option<(StreamKind, FrameLoan<'p>)>,
 }
 
@@ -48,7 +49,12 @@ impl FrameSink for ShmSink<'_> {
         let publisher = match stream {
             StreamKind::Ffov => self.ffov,
             StreamKind::Roi => self.roi,
-        };
+        }
+        .ok_or_else(|| SinkError::Unavailable {
+            stream,
+            len,
+            reason: "the stream is off".into(),
+        })?;
         let loan = publisher.loan(len).map_err(|e| SinkError::Unavailable {
             stream,
             len,
@@ -89,29 +95,26 @@ impl CaptureStage {
     pub fn run(mut self) -> Result<(), CaptureError> {
         let shm = Shm::new("fovead_capture", &self.shm)?;
         let qos = Qos::frames(self.max_subscribers);
-        let ffov = shm.frame_publisher(
-            &self.camera,
-            Topic::Ffov,
-            qos,
-            self.streams.frame_len(StreamKind::Ffov),
-        )?;
-        let roi = shm.frame_publisher(
-            &self.camera,
-            Topic::Roi,
-            qos,
-            self.streams.frame_len(StreamKind::Roi),
-        )?;
+        let publisher = |topic, stream| -> Result<Option<FramePublisher>, ShmError> {
+            if !self.streams.enabled(stream) {
+                return Ok(None);
+            }
+            shm.frame_publisher(&self.camera, topic, qos, self.streams.frame_len(stream)).map(Some)
+        };
+        let ffov = publisher(Topic::Ffov, StreamKind::Ffov)?;
+        let roi = publisher(Topic::Roi, StreamKind::Roi)?;
         tracing::info!(
-            ffov = ffov.name(),
-            roi = roi.name(),
-            ffov_bytes = ffov.max_len(),
-            roi_bytes = roi.max_len(),
+            ffov = ffov.as_ref().map_or("(off)", |p| p.name()),
+            roi = roi.as_ref().map_or("(off)", |p| p.name()),
+            ffov_bytes = ffov.as_ref().map_or(0, |p| p.max_len()),
+            roi_bytes = roi.as_ref().map_or(0, |p| p.max_len()),
+            roi_period = self.streams.roi_period.max(1),
             chunks_per_publisher = qos.chunks(1),
             "frame services up"
         );
         self.sensor.start()?;
         self.shared.state.store(daemon_state::STREAMING, Ordering::Relaxed);
-        let result = self.stream(&ffov, &roi);
+        let result = self.stream(ffov.as_ref(), roi.as_ref());
         self.shared.state.store(daemon_state::STOPPING, Ordering::Relaxed);
         if let Err(e) = self.sensor.stop() {
             tracing::debug!(error = %e, "stopping the sensor failed");
@@ -119,7 +122,11 @@ impl CaptureStage {
         result
     }
 
-    fn stream(&mut self, ffov: &FramePublisher, roi: &FramePublisher) -> Result<(), CaptureError> {
+    fn stream(
+        &mut self,
+        ffov: Option<&FramePublisher>,
+        roi: Option<&FramePublisher>,
+    ) -> Result<(), CaptureError> {
         let (w, h) = (self.sensor.info().width, self.sensor.info().height);
         let sensor_px = f64::from(w) * f64::from(h);
         let mut sink = ShmSink { ffov, roi, pending: None };

@@ -39,6 +39,10 @@ struct RawConfig {
     #[serde(default)]
     streams: RawStreams,
     #[serde(default)]
+    detector: RawDetector,
+    #[serde(default)]
+    tracker: RawTracker,
+    #[serde(default)]
     policy: RawPolicy,
     #[serde(default)]
     services: RawServices,
@@ -141,15 +145,75 @@ impl Default for RawUsb {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
 struct RawStreams {
+    mode: String,
     ffov_scale: f64,
     roi_fraction: f64,
     roi_scale: f64,
+    temporal_period: u32,
     pixel_budget: Option<f64>,
 }
 
 impl Default for RawStreams {
     fn default() -> Self {
-        Self { ffov_scale: 0.25, roi_fraction: 1.0 / 16.0, roi_scale: 1.0, pixel_budget: None }
+        Self {
+            mode: "foveated".into(),
+            ffov_scale: 0.25,
+            roi_fraction: 1.0 / 16.0,
+            roi_scale: 1.0,
+            temporal_period: 8,
+            pixel_budget: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawDetector {
+    model: Option<PathBuf>,
+    variant: String,
+    confidence: f32,
+    nms_iou: f32,
+    nms: String,
+    max_detections: u32,
+    threads: u32,
+}
+
+impl Default for RawDetector {
+    fn default() -> Self {
+        Self {
+            model: None,
+            variant: "detect".into(),
+            confidence: 0.25,
+            nms_iou: 0.7,
+            nms: "class-aware".into(),
+            max_detections: 100,
+            threads: 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawTracker {
+    min_iou: f32,
+    same_class_first: bool,
+    max_age: u32,
+    min_hits: u32,
+    process_noise: f32,
+    measurement_noise: f32,
+}
+
+impl Default for RawTracker {
+    fn default() -> Self {
+        let t = fovea_perception::TrackerConfig::default();
+        Self {
+            min_iou: t.min_iou,
+            same_class_first: t.same_class_first,
+            max_age: t.max_age,
+            min_hits: t.min_hits,
+            process_noise: t.kalman.process_noise,
+            measurement_noise: t.kalman.measurement_noise,
+        }
     }
 }
 
@@ -163,6 +227,10 @@ struct RawPolicy {
     centre: [f64; 2],
     path: Vec<[f64; 2]>,
     path_period_s: f64,
+    follow_box: Option<[f64; 4]>,
+    saccade_classes: Vec<u32>,
+    saccade_dwell: u32,
+    oracle_target: String,
 }
 
 impl Default for RawPolicy {
@@ -175,6 +243,10 @@ impl Default for RawPolicy {
             centre: [0.5, 0.5],
             path: vec![[0.2, 0.3], [0.8, 0.3], [0.8, 0.7], [0.2, 0.7]],
             path_period_s: 8.0,
+            follow_box: None,
+            saccade_classes: vec![3],
+            saccade_dwell: 2,
+            oracle_target: "ball".into(),
         }
     }
 }
@@ -254,7 +326,7 @@ pub enum DriverConfig {
     },
 }
 
-/// The scripted policy kinds of this release.
+/// The policies.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PolicyKind {
     /// The ROI stays centred on a fixed point (normalised coordinates).
@@ -269,6 +341,54 @@ pub enum PolicyKind {
         /// Seconds per loop.
         period_s: f64,
     },
+    /// The largest tracked object.
+    Largest,
+    /// The most confident tracked object.
+    Confident,
+    /// Round-robin saccades over not-yet-captured objects of these classes.
+    Saccade {
+        /// Detector classes.
+        classes: Vec<u32>,
+        /// Frames per object.
+        dwell: u32,
+    },
+    /// The object at this initial box (sensor pixels `[x, y, w, h]`).
+    Follow {
+        /// Initial box.
+        initial: [f64; 4],
+    },
+    /// The ground truth (mock sensor only).
+    Oracle {
+        /// `ball`, `referee` or `player:<id>`.
+        target: OracleTarget,
+    },
+}
+
+impl PolicyKind {
+    /// Whether the policy plans from tracks (and so needs the detector).
+    pub fn needs_detector(&self) -> bool {
+        matches!(self, Self::Largest | Self::Confident | Self::Saccade { .. } | Self::Follow { .. })
+    }
+}
+
+/// What the oracle follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OracleTarget {
+    /// The ball.
+    Ball,
+    /// The first referee.
+    Referee,
+    /// The scene object with this id (players are 1..).
+    Object(u32),
+}
+
+/// Saliency detector settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectorSettings {
+    /// ONNX file (absolute, or resolved against the configuration's folder).
+    pub model: PathBuf,
+    /// Detector settings.
+    pub config: fovea_perception::detector::DetectorConfig,
 }
 
 /// Receding-horizon and policy settings.
@@ -317,6 +437,10 @@ pub struct DaemonConfig {
     pub control_timeout: std::time::Duration,
     /// Policy.
     pub policy: PolicyConfig,
+    /// Saliency detector (`None`: no detection; only the fixed and scripted policies work).
+    pub detector: Option<DetectorSettings>,
+    /// Tracker.
+    pub tracker: fovea_perception::TrackerConfig,
     /// Most subscribers per service.
     pub max_subscribers: usize,
     /// iceoryx2 configuration file.
@@ -336,6 +460,8 @@ pub struct DaemonConfig {
 /// Stream geometry as fractions, resolved against a sensor size by [`StreamsConfig::resolve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StreamsConfig {
+    /// What the sensor reads.
+    pub mode: AcquisitionMode,
     /// FFoV output pixels per sensor pixel (per axis).
     pub ffov_scale: f64,
     /// ROI area as a fraction of the field of view (aspect kept).
@@ -354,7 +480,7 @@ impl StreamsConfig {
         let r = |v: f64| (v.round() as u32).max(1);
         let side = self.roi_fraction.sqrt();
         let (roi_w, roi_h) = (r(f64::from(width) * side), r(f64::from(height) * side));
-        StreamConfig {
+        let mut s = StreamConfig {
             ffov_width: r(f64::from(width) * self.ffov_scale),
             ffov_height: r(f64::from(height) * self.ffov_scale),
             roi_width: roi_w,
@@ -363,19 +489,67 @@ impl StreamsConfig {
             roi_output_height: r(f64::from(roi_h) * self.roi_scale),
             format: self.format,
             fps: self.fps,
+            roi_period: 0,
+        };
+        match self.mode {
+            AcquisitionMode::Foveated => {}
+            AcquisitionMode::Spatial => {
+                (s.roi_width, s.roi_height, s.roi_output_width, s.roi_output_height) = (0, 0, 0, 0);
+            }
+            AcquisitionMode::Temporal { period } => {
+                (s.ffov_width, s.ffov_height) = (0, 0);
+                (s.roi_width, s.roi_height, s.roi_output_width, s.roi_output_height) =
+                    (width, height, width, height);
+                s.roi_period = period;
+            }
         }
+        s
     }
 
-    /// Pixels read out per frame (both streams) as a fraction of the sensor's pixels.
+    /// Pixels read out per frame (on average) as a fraction of the sensor's pixels.
     pub fn pixel_budget(&self) -> f64 {
-        self.ffov_scale * self.ffov_scale + self.roi_fraction * self.roi_scale * self.roi_scale
+        match self.mode {
+            AcquisitionMode::Foveated => {
+                self.ffov_scale * self.ffov_scale
+                    + self.roi_fraction * self.roi_scale * self.roi_scale
+            }
+            AcquisitionMode::Spatial => self.ffov_scale * self.ffov_scale,
+            AcquisitionMode::Temporal { period } => 1.0 / f64::from(period.max(1)),
+        }
     }
 }
 
-/// Budget of resolved sizes: exact pixel counts over the sensor's.
+/// What the sensor reads each frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AcquisitionMode {
+    /// A downsampled FFoV and a planned full-resolution ROI (the product).
+    Foveated,
+    /// Baseline: only the FFoV, larger (`ffov-scale` chosen for the budget), no ROI.
+    Spatial,
+    /// Baseline: no FFoV; the whole sensor at full resolution every `period` frames.
+    Temporal {
+        /// Frames between full-resolution reads.
+        period: u32,
+    },
+}
+
+impl AcquisitionMode {
+    /// Whether there is an ROI to plan.
+    pub fn plans(&self) -> bool {
+        *self == AcquisitionMode::Foveated
+    }
+
+    /// Whether there is an FFoV stream.
+    pub fn has_ffov(&self) -> bool {
+        !matches!(self, AcquisitionMode::Temporal { .. })
+    }
+}
+
+/// Budget of resolved sizes: exact pixel counts over the sensor's, per frame on average.
 pub fn resolved_budget(s: &StreamConfig, width: u32, height: u32) -> f64 {
     let px = |w: u32, h: u32| f64::from(w) * f64::from(h);
-    (px(s.ffov_width, s.ffov_height) + px(s.roi_output_width, s.roi_output_height))
+    (px(s.ffov_width, s.ffov_height)
+        + px(s.roi_output_width, s.roi_output_height) / f64::from(s.roi_period.max(1)))
         / px(width, height)
 }
 
@@ -414,6 +588,31 @@ impl DaemonConfig {
             Ok(c) => c,
             Err(e) => panic!("built-in defaults are invalid: {e}"),
         }
+    }
+
+    /// Switches the policy to following the object at `initial` (sensor pixels
+    /// `[x, y, width, height]`), as `fovead --follow` does.
+    ///
+    /// # Errors
+    /// [`ConfigError`] when the box is degenerate or no detector is configured.
+    pub fn follow(&mut self, initial: [f64; 4]) -> Result<(), ConfigError> {
+        let file = self.source.clone();
+        if !(initial.iter().all(|v| v.is_finite()) && initial[2] > 0.0 && initial[3] > 0.0) {
+            return Err(ConfigError::key(
+                &file,
+                "--follow",
+                format!("needs a positive width and height, got {initial:?}"),
+            ));
+        }
+        if self.detector.is_none() || !self.streams.mode.plans() {
+            return Err(ConfigError::key(
+                &file,
+                "--follow",
+                "following needs detector.model and streams.mode = \"foveated\"",
+            ));
+        }
+        self.policy.kind = PolicyKind::Follow { initial };
+        Ok(())
     }
 
     /// A one-line summary for logs and `--check-config`.
@@ -577,7 +776,29 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
     in_range(file, "streams.ffov-scale", st.ffov_scale, 0.0, 1.0)?;
     in_range(file, "streams.roi-fraction", st.roi_fraction, 0.0, 1.0)?;
     in_range(file, "streams.roi-scale", st.roi_scale, 0.0, 1.0)?;
+    let mode = match st.mode.as_str() {
+        "foveated" => AcquisitionMode::Foveated,
+        "spatial" => AcquisitionMode::Spatial,
+        "temporal" => {
+            if !(1..=255).contains(&st.temporal_period) {
+                return Err(ConfigError::key(
+                    file,
+                    "streams.temporal-period",
+                    format!("must be 1..=255 frames, got {}", st.temporal_period),
+                ));
+            }
+            AcquisitionMode::Temporal { period: st.temporal_period }
+        }
+        other => {
+            return Err(ConfigError::key(
+                file,
+                "streams.mode",
+                format!("use foveated, spatial or temporal, got {other:?}"),
+            ));
+        }
+    };
     let streams = StreamsConfig {
+        mode,
         ffov_scale: st.ffov_scale,
         roi_fraction: st.roi_fraction,
         roi_scale: st.roi_scale,
@@ -591,10 +812,23 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
         return Err(ConfigError::key(
             file,
             "streams.pixel-budget",
-            format!(
-                "{stated} does not match ffov-scale² + roi-fraction × roi-scale² = {}² + {} × {}² = {budget:.4}",
-                st.ffov_scale, st.roi_fraction, st.roi_scale
-            ),
+            match mode {
+                AcquisitionMode::Foveated => format!(
+                    "{stated} does not match ffov-scale² + roi-fraction × roi-scale² = {}² + {} × {}² = {budget:.4}",
+                    st.ffov_scale, st.roi_fraction, st.roi_scale
+                ),
+                AcquisitionMode::Spatial => {
+                    format!(
+                        "{stated} does not match ffov-scale² = {}² = {budget:.4} (spatial mode)",
+                        st.ffov_scale
+                    )
+                }
+                AcquisitionMode::Temporal { period } => {
+                    format!(
+                        "{stated} does not match 1 / temporal-period = 1 / {period} = {budget:.4} (temporal mode)"
+                    )
+                }
+            },
         ));
     }
     if let Some((w, h)) = sensor_size {
@@ -657,13 +891,182 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
                 p.path.iter().map(|xy| unit("policy.path", *xy)).collect::<Result<_, _>>()?;
             PolicyKind::Scripted { path, period_s: p.path_period_s }
         }
+        "largest" => PolicyKind::Largest,
+        "confident" => PolicyKind::Confident,
+        "saccade" => {
+            if p.saccade_dwell == 0 {
+                return Err(ConfigError::key(
+                    file,
+                    "policy.saccade-dwell",
+                    "must be at least 1 frame",
+                ));
+            }
+            PolicyKind::Saccade { classes: p.saccade_classes.clone(), dwell: p.saccade_dwell }
+        }
+        "follow" => {
+            let Some(b) = p.follow_box else {
+                return Err(ConfigError::key(
+                    file,
+                    "policy.follow-box",
+                    "required by kind = \"follow\": [x, y, width, height] in sensor pixels",
+                ));
+            };
+            if !(b.iter().all(|v| v.is_finite()) && b[2] > 0.0 && b[3] > 0.0) {
+                return Err(ConfigError::key(
+                    file,
+                    "policy.follow-box",
+                    format!("needs a positive width and height, got {b:?}"),
+                ));
+            }
+            PolicyKind::Follow { initial: b }
+        }
+        "oracle" => {
+            let target = match p.oracle_target.as_str() {
+                "ball" => OracleTarget::Ball,
+                "referee" => OracleTarget::Referee,
+                t => match t.strip_prefix("player:").and_then(|n| n.parse::<u32>().ok()) {
+                    Some(id) => OracleTarget::Object(id),
+                    None => {
+                        return Err(ConfigError::key(
+                            file,
+                            "policy.oracle-target",
+                            format!("use ball, referee or player:<id>, got {t:?}"),
+                        ));
+                    }
+                },
+            };
+            PolicyKind::Oracle { target }
+        }
         other => {
             return Err(ConfigError::key(
                 file,
                 "policy.kind",
-                format!("unknown policy {other:?}; use fixed or scripted"),
+                format!(
+                    "unknown policy {other:?}; use fixed, scripted, largest, confident, saccade, follow or oracle"
+                ),
             ));
         }
+    };
+    if matches!(kind, PolicyKind::Oracle { .. }) && !matches!(driver, DriverConfig::Mock { .. }) {
+        return Err(ConfigError::key(
+            file,
+            "policy.kind",
+            "the oracle needs the ground truth, which only the mock sensor has",
+        ));
+    }
+
+    let d = &raw.detector;
+    let detector = match &d.model {
+        None => None,
+        Some(model) => {
+            let model = if model.is_relative() { base.join(model) } else { model.clone() };
+            if !model.is_file() {
+                return Err(ConfigError::key(
+                    file,
+                    "detector.model",
+                    format!("{} does not exist", model.display()),
+                ));
+            }
+            let variant = match d.variant.as_str() {
+                "detect" => fovea_perception::detector::YoloVariant::Detect,
+                "obb" => fovea_perception::detector::YoloVariant::Obb,
+                other => {
+                    return Err(ConfigError::key(
+                        file,
+                        "detector.variant",
+                        format!("use detect or obb, got {other:?}"),
+                    ));
+                }
+            };
+            let nms = match d.nms.as_str() {
+                "class-aware" => fovea_perception::NmsMode::ClassAware,
+                "class-agnostic" => fovea_perception::NmsMode::ClassAgnostic,
+                other => {
+                    return Err(ConfigError::key(
+                        file,
+                        "detector.nms",
+                        format!("use class-aware or class-agnostic, got {other:?}"),
+                    ));
+                }
+            };
+            for (key, v) in [("detector.confidence", d.confidence), ("detector.nms-iou", d.nms_iou)]
+            {
+                if !(v > 0.0 && v <= 1.0) {
+                    return Err(ConfigError::key(file, key, format!("must be in (0, 1], got {v}")));
+                }
+            }
+            if d.threads == 0 || d.threads > 64 {
+                return Err(ConfigError::key(
+                    file,
+                    "detector.threads",
+                    format!("must be 1..=64, got {}", d.threads),
+                ));
+            }
+            let max = fovea_shm::MAX_DETECTIONS as u32;
+            if d.max_detections == 0 || d.max_detections > max {
+                return Err(ConfigError::key(
+                    file,
+                    "detector.max-detections",
+                    format!("must be 1..={max}, got {}", d.max_detections),
+                ));
+            }
+            Some(DetectorSettings {
+                model,
+                config: fovea_perception::detector::DetectorConfig {
+                    variant,
+                    confidence: d.confidence,
+                    nms_iou: d.nms_iou,
+                    nms,
+                    max_detections: d.max_detections as usize,
+                    threads: d.threads as usize,
+                },
+            })
+        }
+    };
+    if detector.is_some() && !streams.mode.has_ffov() {
+        return Err(ConfigError::key(
+            file,
+            "detector.model",
+            "the detector reads the FFoV, which streams.mode = \"temporal\" does not acquire",
+        ));
+    }
+    if kind.needs_detector() && detector.is_none() {
+        return Err(ConfigError::key(
+            file,
+            "policy.kind",
+            format!("{:?} plans from tracks: set detector.model", p.kind),
+        ));
+    }
+    let t = &raw.tracker;
+    if !(0.0..=1.0).contains(&t.min_iou) {
+        return Err(ConfigError::key(
+            file,
+            "tracker.min-iou",
+            format!("must be in [0, 1], got {}", t.min_iou),
+        ));
+    }
+    for (key, v) in [
+        ("tracker.process-noise", t.process_noise),
+        ("tracker.measurement-noise", t.measurement_noise),
+    ] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(ConfigError::key(file, key, format!("must be positive, got {v}")));
+        }
+    }
+    if t.min_hits == 0 {
+        return Err(ConfigError::key(file, "tracker.min-hits", "must be at least 1"));
+    }
+    let tracker = fovea_perception::TrackerConfig {
+        min_iou: t.min_iou,
+        same_class_first: t.same_class_first,
+        max_age: t.max_age,
+        min_hits: t.min_hits,
+        history: p.history as usize,
+        kalman: fovea_perception::kalman::KalmanConfig {
+            process_noise: t.process_noise,
+            measurement_noise: t.measurement_noise,
+            ..fovea_perception::kalman::KalmanConfig::default()
+        },
     };
 
     let sv = &raw.services;
@@ -744,7 +1147,10 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
             horizon: p.horizon,
             replan_interval: p.replan_interval,
         },
+        detector,
+        tracker,
         max_subscribers: sv.max_subscribers as usize,
+
         iceoryx2_config,
         stats_interval: std::time::Duration::from_millis(raw.stats.interval_ms),
         print_stats: raw.stats.print,
@@ -834,9 +1240,48 @@ mod tests {
     }
 
     #[test]
+    fn baseline_acquisition_modes_resolve_at_the_same_budget() {
+        let c =
+            parse("[streams]\nmode = \"spatial\"\nffov-scale = 0.35355\npixel-budget = 0.125\n")
+                .unwrap();
+        let s = c.streams.resolve(1920, 1080);
+        assert_eq!((s.ffov_width, s.ffov_height, s.roi_width), (679, 382, 0));
+        assert!((resolved_budget(&s, 1920, 1080) - 0.125).abs() < 0.001);
+        let c =
+            parse("[streams]\nmode = \"temporal\"\ntemporal-period = 8\npixel-budget = 0.125\n")
+                .unwrap();
+        let s = c.streams.resolve(1920, 1080);
+        assert_eq!(
+            (s.ffov_width, s.roi_width, s.roi_output_height, s.roi_period),
+            (0, 1920, 1080, 8)
+        );
+        assert!((resolved_budget(&s, 1920, 1080) - 0.125).abs() < 1e-12);
+        let e = parse("[streams]\nmode = \"temporal\"\npixel-budget = 0.5\n").unwrap_err();
+        assert!(e.reason.contains("temporal mode"), "{e}");
+        assert!(parse("[streams]\nmode = \"sideways\"\n").is_err());
+    }
+
+    #[test]
     fn the_hardware_receding_horizon_setting_is_accepted() {
         let c = parse("[policy]\nhistory = 10\nhorizon = 200\nreplan-interval = 180\n").unwrap();
         assert_eq!((c.policy.history, c.policy.horizon, c.policy.replan_interval), (10, 200, 180));
+    }
+
+    #[test]
+    fn follow_on_the_command_line_needs_a_detector_and_a_real_box() {
+        let dir = std::env::temp_dir().join(format!("fovea-follow-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("m.onnx"), b"not checked until the daemon loads it").unwrap();
+        let mut c =
+            DaemonConfig::parse("[detector]\nmodel = \"m.onnx\"\n", "t.toml", &dir).unwrap();
+        c.follow([100.0, 200.0, 40.0, 80.0]).unwrap();
+        assert_eq!(c.policy.kind, PolicyKind::Follow { initial: [100.0, 200.0, 40.0, 80.0] });
+        let e = c.follow([0.0, 0.0, 0.0, 10.0]).unwrap_err();
+        assert!(e.to_string().contains("--follow"), "{e}");
+        let mut plain = parse("").unwrap();
+        let e = plain.follow([0.0, 0.0, 10.0, 10.0]).unwrap_err();
+        assert!(e.to_string().contains("detector.model"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

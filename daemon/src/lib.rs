@@ -14,6 +14,7 @@
 
 pub mod capture;
 pub mod config;
+pub mod inference;
 pub mod notify;
 pub mod policy;
 pub mod shared;
@@ -34,9 +35,10 @@ pub use notify::{Notifier, RecordingNotifier, SdNotifier};
 pub use shutdown::Shutdown;
 
 use crate::capture::CaptureStage;
-use crate::config::DriverConfig;
-use crate::policy::{PlanGeometry, PolicyStage};
-use crate::shared::Shared;
+use crate::config::{DriverConfig, PolicyKind};
+use crate::inference::InferenceStage;
+use crate::policy::{PolicyStage, SceneOracle};
+use crate::shared::{Shared, Stage};
 
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +71,14 @@ pub enum DaemonError {
     /// No first frame arrived in time.
     #[error("no frame within {0:?} of start-up")]
     NoFirstFrame(Duration),
+    /// The detector model could not be read or loaded.
+    #[error("detector {path}: {reason}")]
+    Detector {
+        /// Model file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Opens the configured sensor (the built-in mock device, or a USB device through libusb).
@@ -180,8 +190,37 @@ pub fn run_with(
         "sensor configured"
     );
 
+    let detector = match &config.detector {
+        Some(d) => {
+            let path = d.model.display().to_string();
+            let bytes = std::fs::read(&d.model)
+                .map_err(|e| DaemonError::Detector { path: path.clone(), reason: e.to_string() })?;
+            let det = fovea_perception::detector::YoloDetector::new(&bytes, d.config)
+                .map_err(|e| DaemonError::Detector { path: path.clone(), reason: e.to_string() })?;
+            let f = det.facts();
+            tracing::info!(
+                model = %path,
+                input = %format!("{}x{}", f.input_width, f.input_height),
+                classes = f.classes,
+                parameters = f.parameters,
+                gflops = format!("{:.2}", f.gflops),
+                "detector loaded"
+            );
+            Some(det)
+        }
+        None => None,
+    };
+    let oracle = match (&config.policy.kind, &config.driver) {
+        (PolicyKind::Oracle { target }, DriverConfig::Mock { scene, .. }) => {
+            Some(SceneOracle::new(scene.clone(), *target)?)
+        }
+        _ => None,
+    };
+
     let shared = Arc::new(Shared::new());
+    shared.set_running(Stage::Inference, detector.is_some());
     let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
+    let (det_tx, det_rx) = crossbeam_channel::bounded(8);
     let capture = CaptureStage {
         camera: config.camera.clone(),
         camera_id: config.camera_id,
@@ -199,15 +238,19 @@ pub fn run_with(
         shm: shm_config.clone(),
         max_subscribers: config.max_subscribers,
         config: config.policy.clone(),
-        geometry: PlanGeometry {
+        geometry: fovea_perception::policy::PlanGeometry {
             sensor_width: info.width,
             sensor_height: info.height,
             roi_width: streams.roi_width,
             roi_height: streams.roi_height,
-            fps: streams.fps,
+            track_to_sensor: info.width as f32 / streams.ffov_width as f32,
         },
         max_targets: info.max_schedule_len.min(fovea_shm::MAX_PLAN_ENTRIES),
-        policy: policy::make_policy(&config.policy),
+        plan: config.streams.mode.plans(),
+        policy: policy::make_policy(&config.policy, streams.fps),
+        detections: detector.is_some().then_some(det_rx),
+        tracker: config.tracker,
+        oracle,
         plans: plan_tx,
         shared: Arc::clone(&shared),
         shutdown: shutdown.clone(),
@@ -228,20 +271,62 @@ pub fn run_with(
         })
         .map_err(spawn_err("capture"))?;
     let s2 = Arc::clone(&shared);
-    let policy_thread = std::thread::Builder::new()
-        .name("policy".into())
-        .spawn(move || {
-            if let Err(e) = policy.run() {
-                s2.set_fatal(format!("policy: {e}"));
-            }
-        })
-        .map_err(spawn_err("policy"))?;
+    // The policy thread plans the ROI and tracks the detections; a baseline without an ROI
+    // and without a detector leaves it nothing to do.
+    let policy_runs = config.streams.mode.plans() || detector.is_some();
+    shared.set_running(Stage::Policy, policy_runs);
+    let policy_thread = if policy_runs {
+        Some(
+            std::thread::Builder::new()
+                .name("policy".into())
+                .spawn(move || {
+                    if let Err(e) = policy.run() {
+                        s2.set_fatal(format!("policy: {e}"));
+                    }
+                })
+                .map_err(spawn_err("policy"))?,
+        )
+    } else {
+        drop(policy);
+        None
+    };
+    let inference_thread = match detector {
+        Some(detector) => {
+            let stage = InferenceStage {
+                camera: config.camera.clone(),
+                camera_id: config.camera_id,
+                shm: shm_config.clone(),
+                max_subscribers: config.max_subscribers,
+                detector,
+                results: det_tx,
+                shared: Arc::clone(&shared),
+                shutdown: shutdown.clone(),
+            };
+            let s3 = Arc::clone(&shared);
+            Some(
+                std::thread::Builder::new()
+                    .name("inference".into())
+                    .spawn(move || {
+                        if let Err(e) = stage.run() {
+                            s3.set_fatal(format!("inference: {e}"));
+                        }
+                    })
+                    .map_err(spawn_err("inference"))?,
+            )
+        }
+        None => None,
+    };
 
     let result = supervise(config, &shm_config, &shared, notifier.as_mut(), &shutdown, started);
 
     shutdown.request();
     notifier.stopping();
-    for (name, t) in [("capture", capture_thread), ("policy", policy_thread)] {
+    let threads = [
+        ("capture", Some(capture_thread)),
+        ("policy", policy_thread),
+        ("inference", inference_thread),
+    ];
+    for (name, t) in threads.into_iter().filter_map(|(n, t)| t.map(|t| (n, t))) {
         if t.join().is_err() {
             tracing::error!(thread = name, "thread panicked");
         }
@@ -314,8 +399,16 @@ fn supervise(
         if now >= next_stats {
             next_stats = now + config.stats_interval.as_nanos() as u64;
             let latency = shared.take_latency(&mut scratch);
-            let stats =
-                supervisor::make_stats(shared, config.camera_id, now, started, &mut rates, latency);
+            let inference = shared.take_inference(&mut scratch);
+            let stats = supervisor::make_stats(
+                shared,
+                config.camera_id,
+                now,
+                started,
+                &mut rates,
+                latency,
+                inference,
+            );
             stats_pub.publish(&stats)?;
             let line = supervisor::status_line(config.camera.as_str(), &stats, &hung);
             if ready {

@@ -1,133 +1,100 @@
-//! The policy stage: receding-horizon ROI planning.
+//! The policy stage: tracking and receding-horizon ROI planning.
 //!
-//! Every `T_a` frames the policy thread takes the newest FFoV frame (from shared memory, like
-//! any client), asks its [`Policy`] for the next `T_p` windows and hands the plan to the
-//! capture thread (which sends it to the sensor) and to clients (`fovea/<camera>/plan`).
-//! This release ships the scripted policies; detection-driven ones replace them behind the
-//! same trait.
+//! With a detector, the stage takes each detection result from the inference thread (in frame
+//! order; frames the detector skipped are predicted through), updates the tracker, publishes
+//! the tracks, and every `T_a` frames asks the configured [`Policy`] for the windows of the next
+//! `T_p` frames from the latest `T_o` frames of tracks. Without a detector (fixed and scripted
+//! policies) it follows the FFoV stream for the frame clock. Each plan goes to the capture
+//! thread (which sends it to the sensor) and to clients (`fovea/<camera>/plan`).
 
+use std::sync::Arc;
 use std::time::Duration;
 
-use crossbeam_channel::{Sender, TrySendError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
 use fovea_drivers::{PixelRect, RoiSchedule, RoiTarget};
-use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic, WireRect};
+use fovea_perception::policy::{
+    FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
+    Policy, SaccadePolicy, Salience, SalientPolicy, ScriptedPolicy,
+};
+use fovea_perception::{BBox, Detection, Tracker, TrackerConfig};
+use fovea_scene::{ObjectClass, Scene, SceneConfig};
+use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic, TracksMsg, WireRect, WireTrack};
 
-use crate::config::{PolicyConfig, PolicyKind};
+use crate::config::{OracleTarget, PolicyConfig, PolicyKind};
 use crate::shared::{Shared, Stage};
 use crate::shutdown::Shutdown;
 
-/// Policy codes in `RoiPlan::policy`.
-pub mod code {
-    /// Fixed point.
-    pub const FIXED: u32 = 1;
-    /// Scripted path.
-    pub const SCRIPTED: u32 = 2;
-}
-
-/// Geometry a policy plans for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PlanGeometry {
-    /// Sensor width.
-    pub sensor_width: u32,
-    /// Sensor height.
-    pub sensor_height: u32,
-    /// ROI window width.
-    pub roi_width: u32,
-    /// ROI window height.
-    pub roi_height: u32,
-    /// Frame rate (frame `n` is at `n / fps` seconds).
-    pub fps: f64,
-}
-
-/// Chooses where the ROI goes. Pure: everything it needs is passed in.
-pub trait Policy {
-    /// Code written into published plans.
-    fn code(&self) -> u32;
-
-    /// Fills `out` with one window for each of the `horizon` frames after `source_sequence`.
-    fn plan(
-        &mut self,
-        source_sequence: u64,
-        horizon: u32,
-        geometry: &PlanGeometry,
-        out: &mut Vec<RoiTarget>,
-    );
-}
-
-/// The ROI stays on one point.
+/// One FFoV frame's detections, from the inference thread.
 #[derive(Debug, Clone)]
-pub struct FixedPolicy {
-    centre: (f64, f64),
+pub struct DetectedFrame {
+    /// Host sequence of the frame.
+    pub sequence: u64,
+    /// The driver's sequence of the same frame.
+    pub driver_sequence: u64,
+    /// Detections in FFoV pixels.
+    pub detections: Vec<Detection>,
 }
 
-impl Policy for FixedPolicy {
-    fn code(&self) -> u32 {
-        code::FIXED
-    }
-
-    fn plan(&mut self, source: u64, horizon: u32, g: &PlanGeometry, out: &mut Vec<RoiTarget>) {
-        out.clear();
-        let rect = window_at(self.centre, g);
-        out.extend((1..=u64::from(horizon)).map(|k| RoiTarget { sequence: source + k, rect }));
-    }
+/// The ground truth of the mock scene, for the oracle policy.
+pub struct SceneOracle {
+    scene: Scene,
+    target: OracleTarget,
+    id: Option<u32>,
+    /// Host sequence − driver sequence (the scene is indexed by the driver's).
+    pub offset: i64,
+    scratch: std::cell::RefCell<Vec<fovea_scene::GroundTruth>>,
 }
 
-/// The ROI follows a closed polyline at constant speed, one loop per period.
-#[derive(Debug, Clone)]
-pub struct ScriptedPolicy {
-    path: Vec<(f64, f64)>,
-    period_s: f64,
-}
-
-impl ScriptedPolicy {
-    /// Position (normalised) at time `t` seconds.
-    pub fn position(&self, t: f64) -> (f64, f64) {
-        let n = self.path.len();
-        if n == 1 {
-            return self.path[0];
-        }
-        let phase = (t / self.period_s).rem_euclid(1.0) * n as f64;
-        let i = (phase.floor() as usize).min(n - 1);
-        let f = phase - i as f64;
-        let (a, b) = (self.path[i], self.path[(i + 1) % n]);
-        (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
+impl SceneOracle {
+    /// The oracle over `scene`.
+    ///
+    /// # Errors
+    /// The scene settings are invalid.
+    pub fn new(scene: SceneConfig, target: OracleTarget) -> Result<Self, fovea_scene::SceneError> {
+        Ok(Self {
+            scene: Scene::new(scene)?,
+            target,
+            id: None,
+            offset: 0,
+            scratch: std::cell::RefCell::new(Vec::new()),
+        })
     }
 }
 
-impl Policy for ScriptedPolicy {
-    fn code(&self) -> u32 {
-        code::SCRIPTED
+impl Oracle for SceneOracle {
+    fn target_box(&self, sequence: u64) -> Option<BBox> {
+        let device = u64::try_from(sequence as i64 - self.offset).ok()?;
+        let mut gt = self.scratch.borrow_mut();
+        self.scene.ground_truth(device, &mut gt);
+        let g = match (self.id, self.target) {
+            (Some(id), _) | (None, OracleTarget::Object(id)) => gt.iter().find(|g| g.id == id),
+            (None, OracleTarget::Ball) => gt.iter().find(|g| g.class == ObjectClass::Ball),
+            (None, OracleTarget::Referee) => gt.iter().find(|g| g.class == ObjectClass::Referee),
+        }?;
+        Some(BBox::from_xywh(g.bbox.x, g.bbox.y, g.bbox.w, g.bbox.h))
     }
-
-    fn plan(&mut self, source: u64, horizon: u32, g: &PlanGeometry, out: &mut Vec<RoiTarget>) {
-        out.clear();
-        for k in 1..=u64::from(horizon) {
-            let seq = source + k;
-            let rect = window_at(self.position(seq as f64 / g.fps), g);
-            out.push(RoiTarget { sequence: seq, rect });
-        }
-    }
-}
-
-fn window_at(centre: (f64, f64), g: &PlanGeometry) -> PixelRect {
-    PixelRect::centred_at(
-        centre.0 * f64::from(g.sensor_width),
-        centre.1 * f64::from(g.sensor_height),
-        g.roi_width,
-        g.roi_height,
-        g.sensor_width,
-        g.sensor_height,
-    )
 }
 
 /// The configured policy.
-pub fn make_policy(cfg: &PolicyConfig) -> Box<dyn Policy + Send> {
+pub fn make_policy(cfg: &PolicyConfig, fps: f64) -> Box<dyn Policy + Send> {
     match &cfg.kind {
         PolicyKind::Fixed { centre } => Box::new(FixedPolicy { centre: *centre }),
         PolicyKind::Scripted { path, period_s } => {
-            Box::new(ScriptedPolicy { path: path.clone(), period_s: *period_s })
+            Box::new(ScriptedPolicy { path: path.clone(), period_s: *period_s, fps })
         }
+        PolicyKind::Largest => Box::new(SalientPolicy::new(Salience::Largest)),
+        PolicyKind::Confident => Box::new(SalientPolicy::new(Salience::Confident)),
+        PolicyKind::Saccade { classes, dwell } => {
+            Box::new(SaccadePolicy::new(classes.clone(), *dwell))
+        }
+        PolicyKind::Follow { initial } => Box::new(FollowPolicy::new(BBox::from_xywh(
+            initial[0] as f32,
+            initial[1] as f32,
+            initial[2] as f32,
+            initial[3] as f32,
+        ))),
+        PolicyKind::Oracle { .. } => Box::new(OraclePolicy),
     }
 }
 
@@ -143,16 +110,24 @@ pub struct PolicyStage {
     pub max_subscribers: usize,
     /// Horizon settings.
     pub config: PolicyConfig,
-    /// Geometry.
+    /// Geometry (`track_to_sensor` converts detector pixels to sensor pixels).
     pub geometry: PlanGeometry,
     /// Most targets the sensor takes per plan.
     pub max_targets: usize,
+    /// Whether there is an ROI to plan (not in the spatial baseline).
+    pub plan: bool,
     /// The policy.
     pub policy: Box<dyn Policy + Send>,
+    /// Detections from the inference thread (`None`: no detector; follow the FFoV stream).
+    pub detections: Option<Receiver<DetectedFrame>>,
+    /// Tracker settings.
+    pub tracker: TrackerConfig,
+    /// Ground truth for the oracle policy.
+    pub oracle: Option<SceneOracle>,
     /// Plans to the capture thread.
     pub plans: Sender<RoiSchedule>,
     /// Shared state.
-    pub shared: std::sync::Arc<Shared>,
+    pub shared: Arc<Shared>,
     /// Stop.
     pub shutdown: Shutdown,
 }
@@ -165,16 +140,26 @@ impl PolicyStage {
     pub fn run(mut self) -> Result<(), ShmError> {
         let shm = Shm::new("fovead_policy", &self.shm)?;
         let plan_pub = shm.plan_publisher(&self.camera, Qos::plans(self.max_subscribers))?;
-        // The capture thread creates the frame services; wait for them.
-        let ffov = loop {
-            match shm.frame_subscriber(&self.camera, Topic::Ffov) {
-                Ok(s) => break s,
-                Err(ShmError::NotFound { .. }) if !self.shutdown.is_requested() => {
-                    self.shared.beat(Stage::Policy, monotonic_ns());
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-                Err(e) => return Err(e),
+        let tracks_pub = match self.detections {
+            Some(_) => {
+                Some(shm.tracks_publisher(&self.camera, Qos::perception(self.max_subscribers))?)
             }
+            None => None,
+        };
+        // Without a detector, the FFoV stream is the frame clock; the capture thread creates it.
+        let ffov = if self.detections.is_none() {
+            Some(loop {
+                match shm.frame_subscriber(&self.camera, Topic::Ffov) {
+                    Ok(s) => break s,
+                    Err(ShmError::NotFound { .. }) if !self.shutdown.is_requested() => {
+                        self.shared.beat(Stage::Policy, monotonic_ns());
+                        std::thread::sleep(Duration::from_millis(20));
+                    }
+                    Err(e) => return Err(e),
+                }
+            })
+        } else {
+            None
         };
         let horizon = self.config.horizon.min(self.max_targets as u32).max(1);
         if horizon < self.config.horizon {
@@ -184,26 +169,75 @@ impl PolicyStage {
                 "the sensor takes shorter plans than policy.horizon"
             );
         }
-        let mut targets = Vec::with_capacity(horizon as usize);
+        let mut tracker = Tracker::new(self.tracker);
+        let mut planned: Vec<PlannedWindow> = Vec::with_capacity(horizon as usize);
         let mut next_plan_at: Option<u64> = None;
         let mut plan_id = 0u64;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Policy, monotonic_ns());
-            // New subscribers get the recent plans even between replans.
             plan_pub.update_connections()?;
-            let Some((frame, _skipped)) = ffov.latest(Duration::from_millis(100))? else {
-                continue;
+            let seq = match (&self.detections, &ffov) {
+                (Some(rx), _) => {
+                    let first = match rx.recv_timeout(Duration::from_millis(100)) {
+                        Ok(f) => f,
+                        Err(RecvTimeoutError::Timeout) => continue,
+                        Err(RecvTimeoutError::Disconnected) => break,
+                    };
+                    let mut last = first.sequence;
+                    for f in std::iter::once(first).chain(rx.try_iter()) {
+                        tracker.update(f.sequence, &f.detections);
+                        if let Some(o) = self.oracle.as_mut() {
+                            o.offset = f.sequence as i64 - f.driver_sequence as i64;
+                        }
+                        last = f.sequence;
+                    }
+                    if let Some(p) = &tracks_pub {
+                        publish_tracks(
+                            p,
+                            &tracker,
+                            last,
+                            self.camera_id,
+                            self.geometry.track_to_sensor,
+                        )?;
+                    }
+                    last
+                }
+                (None, Some(sub)) => {
+                    let Some((frame, _)) = sub.latest(Duration::from_millis(100))? else {
+                        continue;
+                    };
+                    let h = frame.header();
+                    if let Some(o) = self.oracle.as_mut() {
+                        o.offset = h.sequence as i64 - h.driver_sequence as i64;
+                    }
+                    h.sequence
+                }
+                (None, None) => break,
             };
-            let seq = frame.header().sequence;
-            drop(frame);
-            if next_plan_at.is_some_and(|n| seq < n) {
+            if !self.plan || next_plan_at.is_some_and(|n| seq < n) {
                 continue;
             }
             next_plan_at = Some(seq + u64::from(self.config.replan_interval));
-            self.policy.plan(seq, horizon, &self.geometry, &mut targets);
+            let ctx = PlanContext {
+                source_sequence: seq,
+                horizon,
+                geometry: self.geometry,
+                tracks: tracker.tracks(),
+                oracle: self.oracle.as_ref().map(|o| o as &dyn Oracle),
+            };
+            self.policy.plan(&ctx, &mut planned);
+            if planned.is_empty() {
+                continue;
+            }
             plan_id += 1;
-            let schedule = RoiSchedule { plan_id, source_sequence: seq, targets: targets.clone() };
-            match self.plans.try_send(schedule) {
+            let targets = planned
+                .iter()
+                .map(|p| RoiTarget {
+                    sequence: p.sequence,
+                    rect: PixelRect::new(p.window.x, p.window.y, p.window.width, p.window.height),
+                })
+                .collect();
+            match self.plans.try_send(RoiSchedule { plan_id, source_sequence: seq, targets }) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => {
                     tracing::warn!(plan_id, "capture thread is behind; plan dropped");
@@ -219,17 +253,17 @@ impl PolicyStage {
                 p.created_timestamp_ns = monotonic_ns();
                 p.camera_id = camera_id;
                 p.policy = code;
-                p.count = targets.len() as u32;
-                for (e, t) in p.entries.iter_mut().zip(&targets) {
+                p.count = planned.len().min(fovea_shm::MAX_PLAN_ENTRIES) as u32;
+                for (e, t) in p.entries.iter_mut().zip(&planned) {
                     e.target_sequence = t.sequence;
                     e.rect = WireRect {
-                        x: t.rect.x,
-                        y: t.rect.y,
-                        width: t.rect.width,
-                        height: t.rect.height,
+                        x: t.window.x,
+                        y: t.window.y,
+                        width: t.window.width,
+                        height: t.window.height,
                     };
-                    e.object_id = 0;
-                    e.score = 0.0;
+                    e.object_id = u32::try_from(t.object_id).unwrap_or(u32::MAX);
+                    e.score = t.score;
                 }
             })?;
             self.shared.plans.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -239,43 +273,77 @@ impl PolicyStage {
     }
 }
 
+fn publish_tracks(
+    publisher: &fovea_shm::MessagePublisher<TracksMsg>,
+    tracker: &Tracker,
+    sequence: u64,
+    camera_id: u32,
+    to_sensor: f32,
+) -> Result<(), ShmError> {
+    let min_hits = tracker.config().min_hits;
+    publisher
+        .publish_with(|m| {
+            m.sequence = sequence;
+            m.camera_id = camera_id;
+            let mut n = 0;
+            for t in
+                tracker.tracks().iter().filter(|t| t.hits >= min_hits).take(fovea_shm::MAX_TRACKS)
+            {
+                let b = t.bbox().scaled(to_sensor, to_sensor);
+                let (vx, vy) = t.velocity();
+                m.tracks[n] = WireTrack {
+                    id: t.id,
+                    x1: b.x1,
+                    y1: b.y1,
+                    x2: b.x2,
+                    y2: b.y2,
+                    vx: vx * to_sensor,
+                    vy: vy * to_sensor,
+                    score: t.score,
+                    class: t.class,
+                    hits: t.hits,
+                    frames_since_update: t.time_since_update,
+                };
+                n += 1;
+            }
+            m.count = n as u32;
+        })
+        .map(|_| ())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const G: PlanGeometry = PlanGeometry {
-        sensor_width: 1920,
-        sensor_height: 1080,
-        roi_width: 480,
-        roi_height: 270,
-        fps: 30.0,
-    };
+    use crate::config::PolicyConfig;
 
     #[test]
-    fn fixed_plans_cover_the_horizon() {
-        let mut p = FixedPolicy { centre: (0.5, 0.5) };
-        let mut out = Vec::new();
-        p.plan(100, 16, &G, &mut out);
-        assert_eq!(out.len(), 16);
-        assert_eq!((out[0].sequence, out[15].sequence), (101, 116));
-        assert!(out.iter().all(|t| t.rect == PixelRect::new(720, 405, 480, 270)));
+    fn oracle_follows_the_ground_truth_in_driver_sequences() {
+        let mut o = SceneOracle::new(SceneConfig::default(), OracleTarget::Ball).unwrap();
+        let mut gt = Vec::new();
+        Scene::new(SceneConfig::default()).unwrap().ground_truth(40, &mut gt);
+        let ball = gt.iter().find(|g| g.class == ObjectClass::Ball).unwrap().bbox;
+        o.offset = 100; // host 140 is driver 40
+        let b = o.target_box(140).unwrap();
+        assert!((b.x1 - ball.x).abs() < 1e-3 && (b.y1 - ball.y).abs() < 1e-3);
+        assert!(o.target_box(50).is_none());
     }
 
     #[test]
-    fn scripted_path_loops_and_stays_on_the_sensor() {
-        let mut p = ScriptedPolicy {
-            path: vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)],
-            period_s: 4.0,
-        };
-        assert_eq!(p.position(0.0), (0.0, 0.0));
-        assert_eq!(p.position(1.5), (1.0, 0.5));
-        assert_eq!(p.position(4.0), (0.0, 0.0));
-        let mut out = Vec::new();
-        p.plan(0, 200, &G, &mut out);
-        assert_eq!(out.len(), 200);
-        assert!(out.iter().all(|t| t.rect.fits_in(1920, 1080) && t.rect.width == 480));
-        assert!(out.windows(2).all(|w| w[1].sequence == w[0].sequence + 1));
-        // It moves.
-        assert_ne!(out[0].rect, out[60].rect);
+    fn every_kind_makes_a_policy() {
+        for kind in [
+            PolicyKind::Fixed { centre: (0.5, 0.5) },
+            PolicyKind::Scripted { path: vec![(0.1, 0.1)], period_s: 1.0 },
+            PolicyKind::Largest,
+            PolicyKind::Confident,
+            PolicyKind::Saccade { classes: vec![3], dwell: 2 },
+            PolicyKind::Follow { initial: [1.0, 2.0, 3.0, 4.0] },
+            PolicyKind::Oracle { target: OracleTarget::Ball },
+        ] {
+            let p = make_policy(
+                &PolicyConfig { kind, history: 4, horizon: 16, replan_interval: 8 },
+                30.0,
+            );
+            assert!(!p.name().is_empty());
+        }
     }
 }

@@ -13,17 +13,20 @@ pub enum Stage {
     Capture = 0,
     /// Plans ROIs.
     Policy = 1,
+    /// Detects objects (only when a detector is configured).
+    Inference = 2,
 }
 
 impl Stage {
     /// Every stage.
-    pub const ALL: [Stage; 2] = [Stage::Capture, Stage::Policy];
+    pub const ALL: [Stage; 3] = [Stage::Capture, Stage::Policy, Stage::Inference];
 
     /// Name.
     pub const fn name(self) -> &'static str {
         match self {
             Stage::Capture => "capture",
             Stage::Policy => "policy",
+            Stage::Inference => "inference",
         }
     }
 }
@@ -96,8 +99,13 @@ pub struct Shared {
     pub state: AtomicU32,
     /// Set when the first frame has been published.
     pub first_frame: AtomicBool,
-    heartbeats: [AtomicU64; 2],
+    /// FFoV frames the detector processed.
+    pub detected_frames: AtomicU64,
+    /// Stages that run (the inference stage only with a detector).
+    running: [AtomicBool; 3],
+    heartbeats: [AtomicU64; 3],
     latency: Mutex<LatencyWindow>,
+    inference: Mutex<LatencyWindow>,
     fatal: Mutex<Option<String>>,
 }
 
@@ -122,8 +130,11 @@ impl Shared {
             reconnects: AtomicU64::new(0),
             state: AtomicU32::new(fovea_shm::wire::daemon_state::STARTING),
             first_frame: AtomicBool::new(false),
-            heartbeats: [AtomicU64::new(0), AtomicU64::new(0)],
+            detected_frames: AtomicU64::new(0),
+            running: [AtomicBool::new(true), AtomicBool::new(true), AtomicBool::new(false)],
+            heartbeats: [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)],
             latency: Mutex::new(LatencyWindow::new()),
+            inference: Mutex::new(LatencyWindow::new()),
             fatal: Mutex::new(None),
         }
     }
@@ -131,6 +142,30 @@ impl Shared {
     /// Records that `stage` is alive at `now_ns`.
     pub fn beat(&self, stage: Stage, now_ns: u64) {
         self.heartbeats[stage as usize].store(now_ns, Ordering::Relaxed);
+    }
+
+    /// Declares whether `stage` runs (stages that do not run are never hung).
+    pub fn set_running(&self, stage: Stage, running: bool) {
+        self.running[stage as usize].store(running, Ordering::Relaxed);
+    }
+
+    /// Whether `stage` runs.
+    pub fn is_running(&self, stage: Stage) -> bool {
+        self.running[stage as usize].load(Ordering::Relaxed)
+    }
+
+    /// Records one detector run.
+    pub fn record_inference(&self, ns: u64) {
+        self.detected_frames.fetch_add(1, Ordering::Relaxed);
+        self.inference.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push(ns);
+    }
+
+    /// `(p50, p99)` of the detector times since the last call.
+    pub fn take_inference(&self, scratch: &mut Vec<u64>) -> (u64, u64) {
+        self.inference
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take_percentiles(scratch)
     }
 
     /// Last heartbeat of `stage` (0: never).

@@ -15,8 +15,10 @@ pub fn hung_stages(shared: &Shared, now_ns: u64, started_ns: u64, timeout: Durat
     let t = timeout.as_nanos() as u64;
     Stage::ALL
         .into_iter()
+        .filter(|&s| shared.is_running(s))
         .filter(|&s| {
             let last = shared.last_beat(s);
+
             let reference = if last == 0 { started_ns } else { last };
             now_ns.saturating_sub(reference) > t
         })
@@ -38,6 +40,7 @@ pub fn make_stats(
     started_ns: u64,
     rates: &mut RateState,
     latency: (u64, u64),
+    inference: (u64, u64),
 ) -> Stats {
     let frames =
         [shared.frames[0].load(Ordering::Relaxed), shared.frames[1].load(Ordering::Relaxed)];
@@ -61,7 +64,10 @@ pub fn make_stats(
         publish_latency_p50_ns: latency.0,
         publish_latency_p99_ns: latency.1,
         undelivered: shared.undelivered.load(Ordering::Relaxed),
-        reserved: [0; 6],
+        inference_p50_ns: inference.0,
+        inference_p99_ns: inference.1,
+        detected_frames: shared.detected_frames.load(Ordering::Relaxed),
+        reserved: [0; 3],
     };
     rates.last_ns = now_ns;
     rates.last_frames = frames;
@@ -95,6 +101,13 @@ pub fn status_line(camera: &str, s: &Stats, hung: &[Stage]) -> String {
         s.publish_latency_p50_ns as f64 / 1e6,
         s.publish_latency_p99_ns as f64 / 1e6,
     );
+    if s.detected_frames > 0 {
+        line.push_str(&format!(
+            " | detector p50 {:.1} ms p99 {:.1} ms",
+            s.inference_p50_ns as f64 / 1e6,
+            s.inference_p99_ns as f64 / 1e6
+        ));
+    }
     if !hung.is_empty() {
         let names: Vec<&str> = hung.iter().map(|s| s.name()).collect();
         line.push_str(&format!(" | HUNG: {}", names.join(", ")));
@@ -111,14 +124,21 @@ mod tests {
     #[test]
     fn a_stale_stage_withholds_the_watchdog() {
         let s = Shared::new();
+        s.set_running(Stage::Inference, true);
         let timeout = Duration::from_millis(100);
+
         // Nothing reported yet, but inside the grace period.
         assert!(hung_stages(&s, 50 * MS, 0, timeout).is_empty());
-        assert_eq!(hung_stages(&s, 150 * MS, 0, timeout), vec![Stage::Capture, Stage::Policy]);
+        assert_eq!(
+            hung_stages(&s, 150 * MS, 0, timeout),
+            vec![Stage::Capture, Stage::Policy, Stage::Inference]
+        );
         s.beat(Stage::Capture, 140 * MS);
         s.beat(Stage::Policy, 140 * MS);
+        s.beat(Stage::Inference, 140 * MS);
         assert!(hung_stages(&s, 150 * MS, 0, timeout).is_empty());
         s.beat(Stage::Capture, 300 * MS);
+        s.beat(Stage::Inference, 300 * MS);
         assert_eq!(hung_stages(&s, 300 * MS, 0, timeout), vec![Stage::Policy]);
     }
 
@@ -128,10 +148,10 @@ mod tests {
         let mut r = RateState::default();
         s.frames[0].store(30, Ordering::Relaxed);
         s.frames[1].store(15, Ordering::Relaxed);
-        let st = make_stats(&s, 7, 1000 * MS, 0, &mut r, (1, 2));
+        let st = make_stats(&s, 7, 1000 * MS, 0, &mut r, (1, 2), (0, 0));
         assert_eq!((st.fps[0], st.fps[1], st.camera_id), (30.0, 15.0, 7));
         s.frames[0].store(90, Ordering::Relaxed);
-        let st = make_stats(&s, 7, 3000 * MS, 0, &mut r, (0, 0));
+        let st = make_stats(&s, 7, 3000 * MS, 0, &mut r, (0, 0), (0, 0));
         assert_eq!(st.fps[0], 30.0);
         assert_eq!(st.fps[1], 0.0);
         assert!(status_line("cam", &st, &[Stage::Policy]).contains("HUNG: policy"));

@@ -36,11 +36,20 @@ pub struct DetectorConfig {
     pub nms: NmsMode,
     /// Most detections returned per frame.
     pub max_detections: usize,
+    /// Threads for tract's matrix products (1: run on the caller's thread only).
+    pub threads: usize,
 }
 
 impl Default for DetectorConfig {
     fn default() -> Self {
-        Self { variant: YoloVariant::Detect, confidence: 0.25, nms_iou: 0.7, nms: NmsMode::ClassAware, max_detections: 300 }
+        Self {
+            variant: YoloVariant::Detect,
+            confidence: 0.25,
+            nms_iou: 0.7,
+            nms: NmsMode::ClassAware,
+            max_detections: 300,
+            threads: 1,
+        }
     }
 }
 
@@ -146,6 +155,7 @@ pub struct ModelFacts {
 pub struct YoloDetector {
     state: TypedSimpleState,
     input: Arc<Tensor>,
+    last_raw: Option<TValue>,
     last_p3: Option<TValue>,
     cfg: DetectorConfig,
     facts: ModelFacts,
@@ -165,21 +175,25 @@ impl YoloDetector {
     pub fn new(onnx: &[u8], cfg: DetectorConfig) -> Result<Self, DetectorError> {
         let model = tract_onnx::onnx().model_for_read(&mut &onnx[..]).map_err(inference)?;
         let fact = model.input_fact(0).map_err(inference)?.clone();
-        let shape: Vec<usize> = fact
-            .shape
-            .as_concrete_finite()
-            .ok()
-            .flatten()
-            .map(|s| s.to_vec())
-            .ok_or_else(|| DetectorError::Model("the input shape must be static (export with dynamic=False)".into()))?;
+        let shape: Vec<usize> =
+            fact.shape.as_concrete_finite().ok().flatten().map(|s| s.to_vec()).ok_or_else(
+                || {
+                    DetectorError::Model(
+                        "the input shape must be static (export with dynamic=False)".into(),
+                    )
+                },
+            )?;
 
         let [1, 3, h, w] = shape[..] else {
             return Err(DetectorError::Model(format!("input shape {shape:?} is not 1x3xHxW")));
         };
         let typed = model.into_typed().map_err(inference)?.into_decluttered().map_err(inference)?;
         let (parameters, gflops) = count_cost(&typed);
-        let out = typed.output_fact(0).map_err(inference)?.shape.as_concrete().map(<[usize]>::to_vec);
-        let Some([1, channels, anchors]) = out.as_deref().map(|s| <[usize; 3]>::try_from(s).ok()).flatten() else {
+        let out =
+            typed.output_fact(0).map_err(inference)?.shape.as_concrete().map(<[usize]>::to_vec);
+        let Some([1, channels, anchors]) =
+            out.as_deref().and_then(|s| <[usize; 3]>::try_from(s).ok())
+        else {
             return Err(DetectorError::Model(format!("output 0 shape {out:?} is not 1xCxA")));
         };
         let extra = match cfg.variant {
@@ -187,18 +201,38 @@ impl YoloDetector {
             YoloVariant::Obb => 5,
         };
         if channels <= extra {
-            return Err(DetectorError::Model(format!("{channels} output channels leave no classes for {:?}", cfg.variant)));
+            return Err(DetectorError::Model(format!(
+                "{channels} output channels leave no classes for {:?}",
+                cfg.variant
+            )));
         }
         let classes = channels - extra;
-        let plan = typed.into_optimized().map_err(inference)?.into_runnable().map_err(inference)?;
+        let optimized = typed.into_optimized().map_err(inference)?;
+        let plan = if cfg.threads > 1 {
+            let options = RunOptions {
+                executor: Some(tract_linalg::multithread::Executor::multithread(cfg.threads)),
+                ..RunOptions::default()
+            };
+            optimized.into_runnable_with_options(&options).map_err(inference)?
+        } else {
+            optimized.into_runnable().map_err(inference)?
+        };
+
         let state = plan.spawn().map_err(inference)?;
         let input = Arc::new(Tensor::zero::<f32>(&[1, 3, h, w]).map_err(inference)?);
         Ok(Self {
             state,
             input,
+            last_raw: None,
             last_p3: None,
             cfg,
-            facts: ModelFacts { parameters, gflops, input_width: w as u32, input_height: h as u32, classes },
+            facts: ModelFacts {
+                parameters,
+                gflops,
+                input_width: w as u32,
+                input_height: h as u32,
+                classes,
+            },
             anchors,
             letterbox: Letterbox { scale: 1.0, pad_x: 0.0, pad_y: 0.0 },
         })
@@ -219,19 +253,36 @@ impl YoloDetector {
     /// # Errors
     /// [`DetectorError::Frame`] when the buffer does not hold the frame it describes,
     /// [`DetectorError::Inference`] when tract fails.
-    pub fn detect(&mut self, frame: &FrameView<'_>, out: &mut Vec<Detection>) -> Result<(), DetectorError> {
+    pub fn detect(
+        &mut self,
+        frame: &FrameView<'_>,
+        out: &mut Vec<Detection>,
+    ) -> Result<(), DetectorError> {
         out.clear();
         self.preprocess(frame)?;
         // The state drops its reference to the input after the run, so the buffer is ours
         // again for the next frame (no copy, no new allocation).
-        let outputs =
-            self.state.run(tvec![TValue::from_const(Arc::clone(&self.input))]).map_err(inference)?;
+        let outputs = self
+            .state
+            .run(tvec![TValue::from_const(Arc::clone(&self.input))])
+            .map_err(inference)?;
         let raw = outputs[0].try_as_plain_ram().map_err(inference)?;
         let raw = raw.as_slice::<f32>().map_err(inference)?;
         self.decode(raw, frame, out);
+        self.last_raw = outputs.first().cloned();
         self.last_p3 = outputs.get(1).cloned();
         nms(out, self.cfg.nms_iou, self.cfg.nms, self.cfg.max_detections);
         Ok(())
+    }
+
+    /// The model input of the last [`detect`](Self::detect) (`1 × 3 × H × W`, row-major).
+    pub fn input(&self) -> Option<&[f32]> {
+        self.input.try_as_plain_ram().ok()?.as_slice::<f32>().ok()
+    }
+
+    /// The raw output 0 of the last [`detect`](Self::detect), before decoding.
+    pub fn raw_output(&self) -> Option<&[f32]> {
+        self.last_raw.as_ref()?.try_as_plain_ram().ok()?.as_slice::<f32>().ok()
     }
 
     /// The stride-8 feature map of the last [`detect`](Self::detect), when the model exports one.
@@ -240,7 +291,14 @@ impl YoloDetector {
         let shape = t.shape();
         let [1, c, h, w] = *shape else { return None };
         let data = t.try_as_plain_ram().ok()?.as_slice::<f32>().ok()?;
-        Some(FeatureMap { data, channels: c, height: h, width: w, stride: 8.0, letterbox: self.letterbox })
+        Some(FeatureMap {
+            data,
+            channels: c,
+            height: h,
+            width: w,
+            stride: 8.0,
+            letterbox: self.letterbox,
+        })
     }
 
     fn preprocess(&mut self, f: &FrameView<'_>) -> Result<(), DetectorError> {
@@ -249,7 +307,11 @@ impl YoloDetector {
             FrameFormat::Grey8 => 1,
         };
         let (fw, fh) = (f.width as usize, f.height as usize);
-        if fw == 0 || fh == 0 || f.stride < fw * bpp || f.data.len() < (fh - 1) * f.stride + fw * bpp {
+        if fw == 0
+            || fh == 0
+            || f.stride < fw * bpp
+            || f.data.len() < (fh - 1) * f.stride + fw * bpp
+        {
             return Err(DetectorError::Frame(format!(
                 "{}x{} with stride {} does not fit {} bytes",
                 f.width,
@@ -260,9 +322,13 @@ impl YoloDetector {
         }
         let (iw, ih) = (self.facts.input_width as usize, self.facts.input_height as usize);
         let scale = (iw as f32 / fw as f32).min(ih as f32 / fh as f32);
-        let (nw, nh) = (((fw as f32 * scale).round() as usize).min(iw), ((fh as f32 * scale).round() as usize).min(ih));
+        let (nw, nh) = (
+            ((fw as f32 * scale).round() as usize).min(iw),
+            ((fh as f32 * scale).round() as usize).min(ih),
+        );
         let (dw, dh) = ((iw - nw) as f32 / 2.0, (ih - nh) as f32 / 2.0);
-        let (left, top) = ((dw - 0.1).round().max(0.0) as usize, (dh - 0.1).round().max(0.0) as usize);
+        let (left, top) =
+            ((dw - 0.1).round().max(0.0) as usize, (dh - 0.1).round().max(0.0) as usize);
         self.letterbox = Letterbox { scale, pad_x: left as f32, pad_y: top as f32 };
         let input = Arc::get_mut(&mut self.input)
             .ok_or_else(|| DetectorError::Inference("input tensor still shared".into()))?;
@@ -296,7 +362,8 @@ impl YoloDetector {
                     let p = |yy: usize, xx: usize| f32::from(f.data[yy * f.stride + xx * bpp + ch]);
                     let top_v = p(y0, x0) * (1.0 - wx) + p(y0, x1) * wx;
                     let bot_v = p(y1, x0) * (1.0 - wx) + p(y1, x1) * wx;
-                    buf[c * plane + row_out + x] = (top_v * (1.0 - wy) + bot_v * wy) * (1.0 / 255.0);
+                    buf[c * plane + row_out + x] =
+                        (top_v * (1.0 - wy) + bot_v * wy) * (1.0 / 255.0);
                 }
             }
         }
@@ -325,16 +392,29 @@ impl YoloDetector {
             let (cx, cy) = lb.to_frame(cx, cy);
             let (w, h) = (w / lb.scale, h / lb.scale);
             let mut d = match self.cfg.variant {
-                YoloVariant::Detect => Detection::new(BBox::from_cxcywh(cx, cy, w, h), best as u32, score),
+                YoloVariant::Detect => {
+                    Detection::new(BBox::from_cxcywh(cx, cy, w, h), best as u32, score)
+                }
                 YoloVariant::Obb => {
                     let angle = raw[(4 + nc) * a + i];
                     let (s, c) = angle.sin_cos();
                     let ew = (w * c).abs() + (h * s).abs();
                     let eh = (w * s).abs() + (h * c).abs();
-                    Detection { bbox: BBox::from_cxcywh(cx, cy, ew, eh), class: best as u32, score, angle, obb_size: (w, h) }
+                    Detection {
+                        bbox: BBox::from_cxcywh(cx, cy, ew, eh),
+                        class: best as u32,
+                        score,
+                        angle,
+                        obb_size: (w, h),
+                    }
                 }
             };
-            d.bbox = BBox::new(d.bbox.x1.clamp(0.0, fw), d.bbox.y1.clamp(0.0, fh), d.bbox.x2.clamp(0.0, fw), d.bbox.y2.clamp(0.0, fh));
+            d.bbox = BBox::new(
+                d.bbox.x1.clamp(0.0, fw),
+                d.bbox.y1.clamp(0.0, fh),
+                d.bbox.x2.clamp(0.0, fw),
+                d.bbox.y2.clamp(0.0, fh),
+            );
             if d.bbox.area() > 0.0 {
                 out.push(d);
             }
@@ -354,7 +434,8 @@ fn count_cost(model: &TypedModel) -> (u64, f64) {
                 params += t.len() as u64;
             }
         }
-        let inputs: Vec<&TypedFact> = node.inputs.iter().filter_map(|o| model.outlet_fact(*o).ok()).collect();
+        let inputs: Vec<&TypedFact> =
+            node.inputs.iter().filter_map(|o| model.outlet_fact(*o).ok()).collect();
         if let Ok(costs) = node.op.cost(&inputs) {
             for (cost, n) in costs {
                 if let (tract_onnx::tract_core::ops::Cost::FMA(_), Ok(n)) = (cost, n.to_i64()) {

@@ -106,7 +106,6 @@ impl std::fmt::Debug for PlanContext<'_> {
 }
 
 /// Where an object really is (only the simulator knows).
-
 pub trait Oracle {
     /// The box (sensor pixels) of the policy's target in frame `sequence`, if visible.
     fn target_box(&self, sequence: u64) -> Option<BBox>;
@@ -150,13 +149,23 @@ fn follow_track(ctx: &PlanContext<'_>, track: &Track, out: &mut Vec<PlannedWindo
         // The track was last updated at the source frame (or coasted to it).
         let b = ctx.geometry.to_sensor(&track.predicted(k as u32));
         let (cx, cy) = b.centre();
-        out.push(PlannedWindow { sequence: seq, window: ctx.geometry.window_at(cx, cy), object_id: track.id, score: track.score });
+        out.push(PlannedWindow {
+            sequence: seq,
+            window: ctx.geometry.window_at(cx, cy),
+            object_id: track.id,
+            score: track.score,
+        });
     }
 }
 
 fn hold(ctx: &PlanContext<'_>, window: Window, out: &mut Vec<PlannedWindow>) {
     for k in 1..=u64::from(ctx.horizon) {
-        out.push(PlannedWindow { sequence: ctx.source_sequence + k, window, object_id: 0, score: 0.0 });
+        out.push(PlannedWindow {
+            sequence: ctx.source_sequence + k,
+            window,
+            object_id: 0,
+            score: 0.0,
+        });
     }
 }
 
@@ -165,9 +174,18 @@ fn live<'a>(ctx: &PlanContext<'a>) -> impl Iterator<Item = &'a Track> {
     ctx.tracks.iter().filter(|t| t.time_since_update <= 2)
 }
 
-/// The ROI stays at the centre of the field of view.
-#[derive(Debug, Clone, Default)]
-pub struct FixedPolicy;
+/// The ROI stays at one point of the field of view (the centre by default).
+#[derive(Debug, Clone)]
+pub struct FixedPolicy {
+    /// Centre as fractions of the sensor width and height.
+    pub centre: (f64, f64),
+}
+
+impl Default for FixedPolicy {
+    fn default() -> Self {
+        Self { centre: (0.5, 0.5) }
+    }
+}
 
 impl Policy for FixedPolicy {
     fn name(&self) -> &'static str {
@@ -178,7 +196,64 @@ impl Policy for FixedPolicy {
     }
     fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
         out.clear();
-        hold(ctx, ctx.geometry.centre(), out);
+        let g = ctx.geometry;
+        let w = g.window_at(
+            (self.centre.0 * f64::from(g.sensor_width)) as f32,
+            (self.centre.1 * f64::from(g.sensor_height)) as f32,
+        );
+        hold(ctx, w, out);
+    }
+}
+
+/// The ROI follows a closed polyline at constant speed, one loop per period (a demonstration
+/// and calibration path; it ignores the scene).
+#[derive(Debug, Clone)]
+pub struct ScriptedPolicy {
+    /// Waypoints, fractions of the sensor.
+    pub path: Vec<(f64, f64)>,
+    /// Seconds per loop.
+    pub period_s: f64,
+    /// Frame rate: frame `n` is at `n / fps` seconds.
+    pub fps: f64,
+}
+
+impl ScriptedPolicy {
+    /// Position (fractions of the sensor) at time `t` seconds.
+    pub fn position(&self, t: f64) -> (f64, f64) {
+        let n = self.path.len();
+        if n == 0 {
+            return (0.5, 0.5);
+        }
+        if n == 1 {
+            return self.path[0];
+        }
+        let phase = (t / self.period_s).rem_euclid(1.0) * n as f64;
+        let i = (phase.floor() as usize).min(n - 1);
+        let f = phase - i as f64;
+        let (a, b) = (self.path[i], self.path[(i + 1) % n]);
+        (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
+    }
+}
+
+impl Policy for ScriptedPolicy {
+    fn name(&self) -> &'static str {
+        "scripted"
+    }
+    fn code(&self) -> u32 {
+        code::SCRIPTED
+    }
+    fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
+        out.clear();
+        let g = ctx.geometry;
+        for k in 1..=u64::from(ctx.horizon) {
+            let seq = ctx.source_sequence + k;
+            let (u, v) = self.position(seq as f64 / self.fps);
+            let window = g.window_at(
+                (u * f64::from(g.sensor_width)) as f32,
+                (v * f64::from(g.sensor_height)) as f32,
+            );
+            out.push(PlannedWindow { sequence: seq, window, object_id: 0, score: 0.0 });
+        }
     }
 }
 
@@ -286,8 +361,9 @@ impl Policy for SaccadePolicy {
                 self.captured.insert(id);
             }
         }
-        let mut candidates: Vec<&Track> =
-            live(ctx).filter(|t| self.classes.is_empty() || self.classes.contains(&t.class)).collect();
+        let mut candidates: Vec<&Track> = live(ctx)
+            .filter(|t| self.classes.is_empty() || self.classes.contains(&t.class))
+            .collect();
         if candidates.is_empty() {
             self.slots.clear();
             hold(ctx, ctx.geometry.centre(), out);
@@ -363,13 +439,11 @@ impl Policy for FollowPolicy {
                 Some((b, c)) => (b, Some(c)),
                 None => (self.initial, None),
             };
-            track = live(ctx)
-                .filter(|t| class.is_none_or(|c| t.class == c))
-                .max_by(|a, b| {
-                    let ia = g.to_sensor(&a.bbox()).iou(&reference);
-                    let ib = g.to_sensor(&b.bbox()).iou(&reference);
-                    ia.total_cmp(&ib).then(distance(b, &reference).total_cmp(&distance(a, &reference)))
-                });
+            track = live(ctx).filter(|t| class.is_none_or(|c| t.class == c)).max_by(|a, b| {
+                let ia = g.to_sensor(&a.bbox()).iou(&reference);
+                let ib = g.to_sensor(&b.bbox()).iou(&reference);
+                ia.total_cmp(&ib).then(distance(b, &reference).total_cmp(&distance(a, &reference)))
+            });
         }
         match track {
             Some(t) => {
@@ -419,8 +493,13 @@ mod tests {
     use crate::detection::Detection;
     use crate::tracker::{Tracker, TrackerConfig};
 
-    const G: PlanGeometry =
-        PlanGeometry { sensor_width: 1920, sensor_height: 1080, roi_width: 480, roi_height: 270, track_to_sensor: 4.0 };
+    const G: PlanGeometry = PlanGeometry {
+        sensor_width: 1920,
+        sensor_height: 1080,
+        roi_width: 480,
+        roi_height: 270,
+        track_to_sensor: 4.0,
+    };
 
     /// Tracks from detections moving right by `v` FFoV pixels per frame.
     fn tracker(objects: &[(f32, f32, f32, f32, u32, f32)], frames: u64) -> Tracker {
@@ -438,13 +517,22 @@ mod tests {
     }
 
     fn ctx<'a>(t: &'a Tracker, source: u64) -> PlanContext<'a> {
-        PlanContext { source_sequence: source, horizon: 16, geometry: G, tracks: t.tracks(), oracle: None }
+        PlanContext {
+            source_sequence: source,
+            horizon: 16,
+            geometry: G,
+            tracks: t.tracks(),
+            oracle: None,
+        }
     }
 
     #[test]
     fn windows_are_clamped_and_sized() {
         assert_eq!(G.window_at(0.0, 0.0), Window { x: 0, y: 0, width: 480, height: 270 });
-        assert_eq!(G.window_at(5000.0, 5000.0), Window { x: 1440, y: 810, width: 480, height: 270 });
+        assert_eq!(
+            G.window_at(5000.0, 5000.0),
+            Window { x: 1440, y: 810, width: 480, height: 270 }
+        );
         assert_eq!(G.centre(), Window { x: 720, y: 405, width: 480, height: 270 });
     }
 
@@ -452,7 +540,7 @@ mod tests {
     fn fixed_holds_the_centre() {
         let t = tracker(&[], 1);
         let mut out = Vec::new();
-        FixedPolicy.plan(&ctx(&t, 10), &mut out);
+        FixedPolicy::default().plan(&ctx(&t, 10), &mut out);
         assert_eq!(out.len(), 16);
         assert_eq!((out[0].sequence, out[15].sequence), (11, 26));
         assert!(out.iter().all(|p| p.window == G.centre()));
@@ -476,7 +564,11 @@ mod tests {
     #[test]
     fn saccade_visits_each_text_once_before_revisiting() {
         let t = tracker(
-            &[(10.0, 10.0, 8.0, 0.0, 3, 0.9), (100.0, 10.0, 8.0, 0.0, 3, 0.9), (300.0, 200.0, 8.0, 0.0, 1, 0.9)],
+            &[
+                (10.0, 10.0, 8.0, 0.0, 3, 0.9),
+                (100.0, 10.0, 8.0, 0.0, 3, 0.9),
+                (300.0, 200.0, 8.0, 0.0, 1, 0.9),
+            ],
             5,
         );
         let mut p = SaccadePolicy::new(vec![3], 4);
@@ -506,7 +598,27 @@ mod tests {
         assert!(out.iter().all(|w| w.object_id == t2.tracks()[0].id));
     }
 
+    #[test]
+    fn scripted_path_loops_and_stays_on_the_sensor() {
+        let mut p = ScriptedPolicy {
+            path: vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)],
+            period_s: 4.0,
+            fps: 30.0,
+        };
+        assert_eq!(p.position(0.0), (0.0, 0.0));
+        assert_eq!(p.position(1.5), (1.0, 0.5));
+        let t = tracker(&[], 1);
+        let mut c = ctx(&t, 0);
+        c.horizon = 200;
+        let mut out = Vec::new();
+        p.plan(&c, &mut out);
+        assert_eq!(out.len(), 200);
+        assert!(out.windows(2).all(|w| w[1].sequence == w[0].sequence + 1));
+        assert_ne!(out[0].window, out[60].window);
+    }
+
     struct Truth;
+
     impl Oracle for Truth {
         fn target_box(&self, sequence: u64) -> Option<BBox> {
             Some(BBox::from_xywh(100.0 + sequence as f32, 500.0, 10.0, 10.0))

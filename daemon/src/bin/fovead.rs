@@ -26,6 +26,19 @@ struct Args {
     /// Validate FILE, print a summary and exit (0: valid, 2: invalid).
     #[arg(long, value_name = "FILE", conflicts_with = "config")]
     check_config: Option<PathBuf>,
+
+    /// Follow the object at X,Y,W,H (sensor pixels) instead of the configured policy: the
+    /// track that best overlaps this box becomes the ROI's target (needs a detector).
+    #[arg(long, value_name = "X,Y,W,H", value_parser = parse_box)]
+    follow: Option<[f64; 4]>,
+}
+
+fn parse_box(s: &str) -> Result<[f64; 4], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    <[f64; 4]>::try_from(v).map_err(|v| format!("expected X,Y,W,H, got {} numbers", v.len()))
 }
 
 fn main() -> ExitCode {
@@ -42,7 +55,7 @@ fn main() -> ExitCode {
             }
         };
     }
-    let config = match args.config.clone().or_else(|| {
+    let mut config = match args.config.clone().or_else(|| {
         let p = PathBuf::from(SYSTEM_CONFIG);
         p.is_file().then_some(p)
     }) {
@@ -55,6 +68,12 @@ fn main() -> ExitCode {
         },
         None => DaemonConfig::defaults(),
     };
+    if let Some(initial) = args.follow
+        && let Err(e) = config.follow(initial)
+    {
+        eprintln!("fovead: {e}");
+        return ExitCode::from(2);
+    }
     init_logging(&config);
     match serve(&config) {
         Ok(()) => {

@@ -1,0 +1,85 @@
+//! The naive baselines as acquisition modes of the real daemon and sensor, at the default
+//! budget of 1/8: spatial downsampling (only a larger FFoV) and temporal downsampling (the whole
+//! sensor at full resolution every 8th frame).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::time::{Duration, Instant};
+
+use fovea_scene::PixelRect;
+use fovea_shm::{CameraName, Shm, ShmError, Topic};
+use fovea_system_tests::{Daemon, Domain, default_scene, render_rgb};
+
+fn frames(domain: &Domain, topic: Topic, n: usize) -> Vec<(fovea_shm::FrameHeader, Vec<u8>)> {
+    let shm = Shm::new("modes_client", &domain.shm_config()).unwrap();
+    let cam = CameraName::new("mock0").unwrap();
+    let start = Instant::now();
+    let sub = loop {
+        match shm.frame_subscriber(&cam, topic) {
+            Ok(s) => break s,
+            Err(ShmError::NotFound { .. }) if start.elapsed() < Duration::from_secs(20) => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => panic!("{e}"),
+        }
+    };
+    let mut out = Vec::new();
+    while out.len() < n {
+        assert!(start.elapsed() < Duration::from_secs(30), "frames stopped");
+        if let Some(f) = sub.next(Duration::from_millis(200)).unwrap() {
+            let (h, px) = f.parts();
+            out.push((*h, px.to_vec()));
+        }
+    }
+    out
+}
+
+#[test]
+fn spatial_downsampling_reads_only_a_larger_ffov() {
+    let domain = Domain::new();
+    let config = domain.daemon_config(
+        "[streams]\nmode = \"spatial\"\nffov-scale = 0.35355\npixel-budget = 0.125\n",
+    );
+    let mut daemon = Daemon::spawn(&config, &[]);
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+    let got = frames(&domain, Topic::Ffov, 5);
+    let scene = default_scene();
+    for (h, px) in &got {
+        assert_eq!((h.width, h.height), (679, 382));
+        assert!((h.budget_fraction - 0.125).abs() < 0.001, "{}", h.budget_fraction);
+        let expect =
+            render_rgb(&scene, h.driver_sequence, PixelRect::new(0, 0, 1920, 1080), 679, 382);
+        assert!(*px == expect);
+    }
+    let shm = Shm::new("modes_probe", &domain.shm_config()).unwrap();
+    assert!(matches!(
+        shm.frame_subscriber(&CameraName::new("mock0").unwrap(), Topic::Roi),
+        Err(ShmError::NotFound { .. })
+    ));
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+}
+
+#[test]
+fn temporal_downsampling_reads_the_whole_sensor_every_kth_frame() {
+    let domain = Domain::new();
+    let config = domain.daemon_config(
+        "[streams]\nmode = \"temporal\"\ntemporal-period = 8\npixel-budget = 0.125\n",
+    );
+    let mut daemon = Daemon::spawn(&config, &[]);
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+    let got = frames(&domain, Topic::Roi, 4);
+    let scene = default_scene();
+    for w in got.windows(2) {
+        assert_eq!(w[1].0.sequence, w[0].0.sequence + 8, "one full frame every 8 frames");
+    }
+    for (h, px) in &got {
+        assert_eq!(h.sequence % 8, 0);
+        assert_eq!((h.width, h.height, h.roi.width, h.roi.height), (1920, 1080, 1920, 1080));
+        let expect =
+            render_rgb(&scene, h.driver_sequence, PixelRect::new(0, 0, 1920, 1080), 1920, 1080);
+        assert!(*px == expect);
+    }
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+    assert!(!log.contains("ERROR"), "{log}");
+}
