@@ -2,6 +2,7 @@
 
 mod common;
 mod dataset;
+mod eval;
 mod image;
 mod list;
 mod record;
@@ -111,6 +112,25 @@ enum Command {
         /// Kalman measurement noise variance (default 0.01).
         #[arg(long)]
         measurement_noise: Option<f32>,
+    },
+    /// The evaluation harness: every policy and baseline on the scenes of a file, at every
+    /// pixel budget, scored against ground truth (no daemon needed).
+    Eval {
+        /// Scenes, budgets, methods and tasks (TOML).
+        #[arg(long, default_value = "eval/scenes/default.toml")]
+        scenes: PathBuf,
+        /// Saliency detector (ONNX) run on the FFoV.
+        #[arg(long, default_value = "models/detector/fovea-yolo11n-det-480x288.onnx")]
+        detector: PathBuf,
+        /// Downstream detector (ONNX) run on crops around the target (default: --detector).
+        #[arg(long)]
+        downstream: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "eval-out")]
+        out: PathBuf,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
     },
     /// Training data rendered by the scene (no daemon needed).
     #[command(subcommand)]
@@ -239,6 +259,16 @@ fn run(args: Args) -> anyhow::Result<()> {
         track::run(det, out, cfg)?;
         return Ok(());
     }
+    if let Command::Eval { scenes, detector, downstream, out, jobs } = &args.command {
+        let a = eval::EvalArgs {
+            scenes,
+            detector,
+            downstream: downstream.as_deref(),
+            out,
+            jobs: *jobs,
+        };
+        return eval::run(&a, &stop);
+    }
     let shm = Shm::new("fovea_cli", &ShmConfig { iceoryx2_config: args.iceoryx2_config })?;
     match args.command {
         Command::List { json } => list::run(&shm, json),
@@ -262,6 +292,6 @@ fn run(args: Args) -> anyhow::Result<()> {
             let camera = common::resolve_camera(&shm, camera.as_deref())?;
             record::run(&shm, &camera, frames, &out, format, seconds(timeout, "--timeout")?, &stop)
         }
-        Command::Dataset(_) | Command::Track { .. } => unreachable_offline(),
+        Command::Dataset(_) | Command::Track { .. } | Command::Eval { .. } => unreachable_offline(),
     }
 }

@@ -1,0 +1,379 @@
+//! `fovea-bench-runtime`: the paper's runtime table (Table 2) for this machine.
+//!
+//! Per component: parameters, GFLOPs per call and the median time per call, with onnxruntime's
+//! median on the same ONNX file, the same preprocessed input and the same thread count measured
+//! in the same run (ratio tract / onnxruntime); then the end-to-end control delay of the daemon
+//! at 30 fps (the mock sensor, the detector, the tracker and a policy in their real threads).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use clap::Parser;
+use fovea_daemon::{DaemonConfig, RecordingNotifier, Shutdown};
+use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
+use fovea_perception::policy::{
+    FollowPolicy, PlanContext, PlanGeometry, Policy, SaccadePolicy, Salience, SalientPolicy,
+};
+use fovea_perception::{BBox, Detection, Tracker, TrackerConfig};
+use fovea_scene::{ImageMut, Layout, PixelRect, Scene, SceneConfig};
+use fovea_shm::{CameraName, Shm, Topic};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "fovea-bench-runtime",
+    about = "Per-component runtime (tract vs onnxruntime) and control delay"
+)]
+struct Args {
+    /// Saliency detector ONNX.
+    #[arg(long, default_value = "models/detector/fovea-yolo11n-det-480x288.onnx")]
+    detector: PathBuf,
+    /// Timed detector runs per engine and thread count.
+    #[arg(long, default_value_t = 30)]
+    iterations: usize,
+    /// Thread counts to compare.
+    #[arg(long, default_value = "1,2", value_delimiter = ',')]
+    threads: Vec<usize>,
+    /// Seconds of daemon run for the control delay (0: skip).
+    #[arg(long, default_value_t = 12)]
+    delay_seconds: u64,
+    /// Python with onnxruntime (default: a venv made under the build folder from
+    /// bench/tools/requirements.txt).
+    #[arg(long)]
+    python: Option<PathBuf>,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn python(explicit: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    if let Some(p) = explicit {
+        return Ok(p);
+    }
+    let exe = std::env::current_exe()?;
+    let target = exe.parent().and_then(Path::parent).context("build folder")?.to_path_buf();
+    let venv = target.join("pyvenv-bench");
+    let py = venv.join("bin/python");
+    let reqs = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/requirements.txt");
+    let ok = Command::new(&py)
+        .args(["-c", "import onnxruntime"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("making {} (onnxruntime for the comparison) ...", venv.display());
+        if !Command::new("python3").arg("-m").arg("venv").arg(&venv).status()?.success() {
+            bail!("python3 -m venv failed");
+        }
+        if !Command::new(venv.join("bin/pip"))
+            .args(["install", "--quiet", "-r"])
+            .arg(&reqs)
+            .status()?
+            .success()
+        {
+            bail!("pip install -r {} failed", reqs.display());
+        }
+    }
+    Ok(py)
+}
+
+struct EngineRow {
+    threads: usize,
+    tract_ms: f64,
+    ort_ms: f64,
+    tract_sum: f64,
+    ort_sum: f64,
+}
+
+fn detector_rows(
+    args: &Args,
+    py: &Path,
+    bytes: &[u8],
+    frame: &[u8],
+) -> anyhow::Result<(Vec<EngineRow>, u64, f64)> {
+    let dir = tempfile::tempdir()?;
+    let input_path = dir.path().join("input.f32");
+    let mut rows = Vec::new();
+    let mut facts = None;
+    for &threads in &args.threads {
+        let mut det =
+            YoloDetector::new(bytes, DetectorConfig { threads, ..DetectorConfig::default() })?;
+        facts = Some(det.facts());
+        let view = FrameView {
+            data: frame,
+            width: 480,
+            height: 270,
+            stride: 1440,
+            format: FrameFormat::Rgb24,
+        };
+        let mut out = Vec::new();
+        for _ in 0..3 {
+            det.detect(&view, &mut out)?;
+        }
+        let mut times = Vec::with_capacity(args.iterations);
+        for _ in 0..args.iterations {
+            let t = Instant::now();
+            det.detect(&view, &mut out)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        let tract_sum: f64 =
+            det.raw_output().map_or(0.0, |o| o.iter().map(|&v| f64::from(v)).sum());
+        let input = det.input().context("detector input")?;
+        let mut raw = Vec::with_capacity(input.len() * 4);
+        for v in input {
+            raw.extend_from_slice(&v.to_le_bytes());
+        }
+        std::fs::write(&input_path, raw)?;
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
+        let o = Command::new(py)
+            .arg(&script)
+            .arg(&args.detector)
+            .arg(threads.to_string())
+            .arg(args.iterations.to_string())
+            .arg(&input_path)
+            .output()?;
+        if !o.status.success() {
+            bail!("onnxruntime benchmark failed: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+        rows.push(EngineRow {
+            threads,
+            tract_ms: median(&mut times),
+            ort_ms: v["median_ms"].as_f64().unwrap_or(f64::NAN),
+            tract_sum,
+            ort_sum: v["output0_sum"].as_f64().unwrap_or(f64::NAN),
+        });
+    }
+    let f = facts.context("no thread count")?;
+    Ok((rows, f.parameters, f.gflops))
+}
+
+/// 25 objects drifting across a 480×270 FFoV, with one missed detection in ten.
+fn synthetic_detections(frame: u64) -> Vec<Detection> {
+    (0..25u64)
+        .filter(|i| !(frame + i).is_multiple_of(10))
+        .map(|i| {
+            let x = (20.0 + 17.0 * i as f32 + 0.7 * frame as f32 * ((i % 5) as f32 - 2.0))
+                .rem_euclid(460.0);
+            let y = 20.0 + 9.0 * i as f32;
+            Detection::new(
+                BBox::from_xywh(x, y, 6.0 + (i % 3) as f32 * 4.0, 16.0),
+                (i % 4) as u32,
+                0.9,
+            )
+        })
+        .collect()
+}
+
+fn tracker_us(frames: u64) -> (f64, Tracker) {
+    let dets: Vec<Vec<Detection>> = (0..frames).map(synthetic_detections).collect();
+    let mut t = Tracker::new(TrackerConfig::default());
+    for (f, d) in dets.iter().enumerate().take(30) {
+        t.update(f as u64, d);
+    }
+    let mut times = Vec::new();
+    for (f, d) in dets.iter().enumerate().skip(30) {
+        let s = Instant::now();
+        t.update(f as u64, d);
+        times.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    (median(&mut times), t)
+}
+
+fn policy_us(policy: &mut dyn Policy, tracker: &Tracker) -> f64 {
+    let g = PlanGeometry {
+        sensor_width: 1920,
+        sensor_height: 1080,
+        roi_width: 480,
+        roi_height: 270,
+        track_to_sensor: 4.0,
+    };
+    let mut out = Vec::new();
+    let mut times = Vec::new();
+    for i in 0..2000u64 {
+        let ctx = PlanContext {
+            source_sequence: 1000 + i,
+            horizon: 16,
+            geometry: g,
+            tracks: tracker.tracks(),
+            oracle: None,
+        };
+        let s = Instant::now();
+        policy.plan(&ctx, &mut out);
+        times.push(s.elapsed().as_secs_f64() * 1e6);
+    }
+    median(&mut times)
+}
+
+/// Runs the daemon in process on the mock sensor with the detector and the `largest` policy;
+/// returns each plan's control delay (frames from its source frame to the first frame it
+/// commanded) and the detector's p50.
+fn control_delays(args: &Args, seconds: u64) -> anyhow::Result<(Vec<u64>, f64)> {
+    let dir = tempfile::tempdir()?;
+    let tag: String = dir
+        .path()
+        .file_name()
+        .unwrap_or_default()
+        .to_string_lossy()
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .collect();
+    let iox = dir.path().join("iceoryx2.toml");
+    std::fs::create_dir_all(dir.path().join("iox"))?;
+    std::fs::write(
+        &iox,
+        format!(
+            "[global]\nroot-path = \"{}/iox/\"\nprefix = \"fbr{tag}_\"\n",
+            dir.path().display()
+        ),
+    )?;
+    let model = std::fs::canonicalize(&args.detector)?;
+    let text = format!(
+        "[detector]\nmodel = \"{}\"\n[policy]\nkind = \"largest\"\n[stats]\nprint = false\n[services]\niceoryx2-config = \"{}\"\n",
+        model.display(),
+        iox.display()
+    );
+    let config = DaemonConfig::parse(&text, "bench.toml", dir.path())?;
+    let sensor = fovea_daemon::open_sensor(&config)?;
+    let shutdown = Shutdown::new();
+    let (cfg, stop) = (config.clone(), shutdown.clone());
+    let daemon = std::thread::spawn(move || {
+        fovea_daemon::run_with(&cfg, sensor, Box::new(RecordingNotifier::default()), stop)
+    });
+    let shm = Shm::new("bench_delay", &fovea_shm::ShmConfig::from_file(&iox))?;
+    let camera = CameraName::new("mock0")?;
+    let start = Instant::now();
+    let roi = loop {
+        match shm.frame_subscriber(&camera, Topic::Roi) {
+            Ok(s) => break s,
+            Err(_) if start.elapsed() < Duration::from_secs(30) => {
+                std::thread::sleep(Duration::from_millis(20))
+            }
+            Err(e) => return Err(e.into()),
+        }
+    };
+    let stats = shm.stats_subscriber(&camera)?;
+    let mut seen = std::collections::HashSet::new();
+    let mut delays = Vec::new();
+    let mut detector_p50 = 0.0;
+    let until = Instant::now() + Duration::from_secs(seconds);
+    while Instant::now() < until {
+        if let Some(f) = roi.next(Duration::from_millis(100))? {
+            let h = f.header();
+            if h.plan_id != 0
+                && seen.insert(h.plan_id)
+                && let Some(d) = h.control_delay_frames()
+            {
+                delays.push(d);
+            }
+        }
+        while let Some(s) = stats.try_next()? {
+            if s.inference_p50_ns > 0 {
+                detector_p50 = s.inference_p50_ns as f64 / 1e6;
+            }
+        }
+    }
+    shutdown.request();
+    match daemon.join() {
+        Ok(r) => r?,
+        Err(_) => bail!("the daemon thread panicked"),
+    }
+    // The first plans are made while the pipeline warms up.
+    if delays.len() > 4 {
+        delays.drain(..2);
+    }
+    Ok((delays, detector_p50))
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let bytes = std::fs::read(&args.detector)
+        .with_context(|| format!("reading {}", args.detector.display()))?;
+    let py = python(args.python.clone())?;
+    let scene = Scene::new(SceneConfig::default())?;
+    let mut frame = vec![0u8; 480 * 270 * 3];
+    scene.render(
+        60,
+        PixelRect::new(0, 0, 1920, 1080),
+        &mut ImageMut {
+            data: &mut frame,
+            width: 480,
+            height: 270,
+            stride: 1440,
+            layout: Layout::Rgb24,
+        },
+    )?;
+    eprintln!("timing the detector ...");
+    let (rows, params, gflops) = detector_rows(&args, &py, &bytes, &frame)?;
+    eprintln!("timing the tracker and the policies ...");
+    let (tracker_us, tracker) = tracker_us(2000);
+    let live = tracker.tracks().len();
+    let largest = policy_us(&mut SalientPolicy::new(Salience::Largest), &tracker);
+    let saccade = policy_us(&mut SaccadePolicy::new(vec![3], 2), &tracker);
+    let follow =
+        policy_us(&mut FollowPolicy::new(BBox::from_xywh(400.0, 200.0, 40.0, 60.0)), &tracker);
+
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
+        .unwrap_or_default();
+    println!(
+        "fovea-bench-runtime on {cpu} ({} logical CPUs); medians",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
+    println!();
+    println!(
+        "| component | parameters | GFLOPs / call | threads | tract ms | onnxruntime ms | tract / onnxruntime | paper (i7-7700HQ) ms |"
+    );
+    println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    for r in &rows {
+        println!(
+            "| YOLO-11n saliency detector, 480x288 FFoV | {:.2}M | {gflops:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
+            params as f64 / 1e6,
+            r.threads,
+            r.tract_ms,
+            r.ort_ms,
+            r.tract_ms / r.ort_ms
+        );
+    }
+    println!(
+        "| Kalman + Hungarian tracker update, 25 objects ({live} live tracks) | 0 | ~0 | 1 | {:.4} | – | – | 0.5 |",
+        tracker_us / 1e3
+    );
+    println!(
+        "| policy `largest`, 16-frame plan | 0 | ~0 | 1 | {:.4} | – | – | 3.0 (Set Transformer) |",
+        largest / 1e3
+    );
+    println!("| policy `saccade`, 16-frame plan | 0 | ~0 | 1 | {:.4} | – | – | |", saccade / 1e3);
+    println!("| policy `follow`, 16-frame plan | 0 | ~0 | 1 | {:.4} | – | – | |", follow / 1e3);
+    for r in &rows {
+        let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
+        println!(
+            "\noutput check ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
+            r.threads, r.tract_sum, r.ort_sum
+        );
+    }
+    println!("\ntracker update for 25 objects: {tracker_us:.1} µs (median of 1970 updates)");
+    if args.delay_seconds > 0 {
+        eprintln!("running the daemon for {} s for the control delay ...", args.delay_seconds);
+        let (mut d, det_ms) = control_delays(&args, args.delay_seconds)?;
+        if d.is_empty() {
+            println!("\ncontrol delay: no plan reached a frame");
+        } else {
+            d.sort_unstable();
+            println!(
+                "\nend-to-end control delay at 30 fps (daemon, mock sensor, detector, tracker, `largest`): median {} frames, max {} frames over {} plans; detector p50 in the daemon {det_ms:.1} ms (paper: about 12.8 frames)",
+                d[d.len() / 2],
+                d[d.len() - 1],
+                d.len()
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,156 @@
+//! `fovea eval`: the evaluation harness over a file of scenes, with a progress bar; writes
+//! `results.json` (every run and the means), `tables.md` and `plot.svg`.
+
+use std::io::Write as _;
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::{Context as _, bail};
+use fovea_eval::report::{aggregate, markdown, svg};
+use fovea_eval::{Detectors, EvalSpec, RunResult, Task, run_scene_budget};
+use fovea_perception::NmsMode;
+use fovea_perception::detector::{DetectorConfig, YoloDetector};
+
+/// Files and knobs of one evaluation.
+pub struct EvalArgs<'a> {
+    /// Scenes file.
+    pub scenes: &'a Path,
+    /// Saliency detector (FFoV).
+    pub detector: &'a Path,
+    /// Downstream detector (crops); defaults to the saliency detector.
+    pub downstream: Option<&'a Path>,
+    /// Output folder.
+    pub out: &'a Path,
+    /// Worker threads.
+    pub jobs: usize,
+}
+
+fn load(bytes: &[u8], confidence: f32) -> anyhow::Result<YoloDetector> {
+    let cfg = DetectorConfig {
+        confidence,
+        nms_iou: 0.5,
+        nms: NmsMode::ClassAware,
+        ..DetectorConfig::default()
+    };
+    Ok(YoloDetector::new(bytes, cfg)?)
+}
+
+/// Runs `fovea eval`.
+pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(args.scenes)
+        .with_context(|| format!("reading {}", args.scenes.display()))?;
+    let spec = EvalSpec::parse(&text).with_context(|| format!("{}", args.scenes.display()))?;
+    let det_bytes = std::fs::read(args.detector)
+        .with_context(|| format!("reading {}", args.detector.display()))?;
+    let down_bytes = match args.downstream {
+        Some(p) => std::fs::read(p).with_context(|| format!("reading {}", p.display()))?,
+        None => det_bytes.clone(),
+    };
+    // Fail early on a bad model, before any worker starts.
+    load(&det_bytes, spec.confidence).context("saliency detector")?;
+    load(&down_bytes, spec.confidence).context("downstream detector")?;
+    std::fs::create_dir_all(args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+
+    let jobs: Vec<(usize, f64)> =
+        (0..spec.scenes.len()).flat_map(|s| spec.budgets.iter().map(move |b| (s, *b))).collect();
+    let per_job = spec.methods.len() * spec.tasks.len() + 1;
+    let total = jobs.len() * per_job;
+    let done = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<RunResult>> = Mutex::new(Vec::new());
+    let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let started = Instant::now();
+    let progress = |what: &str| {
+        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+        let frac = d as f64 / total as f64;
+        let eta = started.elapsed().as_secs_f64() / frac * (1.0 - frac);
+        let filled = (frac * 30.0) as usize;
+        eprint!(
+            "\r[{}{}] {:>3}% ETA {:>4.0} s  {:<60}",
+            "#".repeat(filled),
+            "-".repeat(30 - filled.min(30)),
+            (frac * 100.0) as u32,
+            eta,
+            what.chars().take(60).collect::<String>()
+        );
+        std::io::stderr().flush().ok();
+    };
+    eprintln!(
+        "fovea eval: {} scenes x {} budgets x {} methods x {} tasks, {} frames each, {} threads",
+        spec.scenes.len(),
+        spec.budgets.len(),
+        spec.methods.len(),
+        spec.tasks.len(),
+        spec.frames,
+        args.jobs
+    );
+    std::thread::scope(|s| {
+        for _ in 0..args.jobs.max(1) {
+            s.spawn(|| {
+                let (mut sal, mut down) =
+                    match (load(&det_bytes, spec.confidence), load(&down_bytes, spec.confidence)) {
+                        (Ok(a), Ok(b)) => (a, b),
+                        (Err(e), _) | (_, Err(e)) => {
+                            errors
+                                .lock()
+                                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                                .push(format!("{e:#}"));
+                            return;
+                        }
+                    };
+                loop {
+                    if stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(scene, budget)) = jobs.get(i) else { return };
+                    let mut report = |w: &str| progress(w);
+                    let mut det = Detectors { saliency: &mut sal, downstream: &mut down };
+                    let r =
+                        run_scene_budget(&spec, &spec.scenes[scene], budget, &mut det, &mut report);
+                    results.lock().unwrap_or_else(std::sync::PoisonError::into_inner).extend(r);
+                }
+            });
+        }
+    });
+    eprintln!();
+    let errors = errors.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(e) = errors.first() {
+        bail!("a worker failed: {e}");
+    }
+    if stop.load(Ordering::Relaxed) {
+        bail!("interrupted; nothing written");
+    }
+    let mut results = results.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+    results.sort_by(|a, b| {
+        (a.seed, a.task, a.method)
+            .cmp(&(b.seed, b.task, b.method))
+            .then(a.budget.total_cmp(&b.budget))
+    });
+    let cells = aggregate(&results);
+    let methods = &spec.methods;
+    let tasks: Vec<Task> = spec.tasks.clone();
+    let md = markdown(&cells, &spec.budgets, methods, &tasks);
+    let json = serde_json::json!({
+        "spec": spec,
+        "detector": args.detector.display().to_string(),
+        "downstream": args.downstream.unwrap_or(args.detector).display().to_string(),
+        "seconds": started.elapsed().as_secs_f64(),
+        "means": cells,
+        "runs": results,
+    });
+    std::fs::write(args.out.join("results.json"), serde_json::to_string_pretty(&json)?)?;
+    std::fs::write(args.out.join("tables.md"), &md)?;
+    std::fs::write(args.out.join("plot.svg"), svg(&cells, &spec.budgets, methods, &tasks))?;
+    println!("{md}");
+    println!(
+        "{} runs in {:.0} s; results.json, tables.md and plot.svg in {}",
+        results.len(),
+        started.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
+}

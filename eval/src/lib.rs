@@ -1,0 +1,18 @@
+//! The evaluation harness: procedural scenes run in lock-step (deterministic, faster than real
+//! time) through the saliency detector, the tracker and every policy and baseline, at several
+//! pixel budgets, scored per task against the ground truth only the simulator has.
+//!
+//! Pure: scenes, models (as loaded detectors) and the spec are passed in; the `fovea eval`
+//! command reads files, shows progress and writes the tables, JSON and plot.
+//!
+//! # Layout
+//! - [`spec`]: what to run (from a TOML file of seeds and scene settings).
+//! - [`sim`]: one scene at one budget, every method and task.
+//! - [`report`]: aggregation, Markdown tables, SVG plot.
+
+pub mod report;
+pub mod sim;
+pub mod spec;
+
+pub use sim::{Detectors, RunResult, run_scene_budget};
+pub use spec::{EvalSpec, Method, SceneSpec, Task};
