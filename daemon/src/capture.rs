@@ -81,6 +81,10 @@ pub struct CaptureStage {
     pub streams: StreamConfig,
     /// Plans from the policy thread.
     pub plans: Receiver<RoiSchedule>,
+    /// The frame period when the sensor reads out in real time (`None`: free-running). Between
+    /// frames the thread then waits for plans until shortly before the next frame is due, so a
+    /// plan that arrives during the wait still commands that frame.
+    pub frame_period: Option<Duration>,
     /// Shared state.
     pub shared: Arc<Shared>,
     /// Stop.
@@ -131,20 +135,26 @@ impl CaptureStage {
         let sensor_px = f64::from(w) * f64::from(h);
         let mut sink = ShmSink { ffov, roi, pending: None };
         let mut consecutive_other = 0u32;
+        // When the next sensor frame is due (set after the last stream of a frame).
+        let mut next_due: Option<u64> = None;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Capture, monotonic_ns());
+            if let (Some(due), Some(period)) = (next_due.take(), self.frame_period) {
+                self.wait_for_plans(due.saturating_sub(plan_margin(period)));
+            }
             while let Ok(plan) = self.plans.try_recv() {
-                if let Err(e) = self.sensor.schedule(&plan) {
-                    self.shared.plan_errors.fetch_add(1, Ordering::Relaxed);
-                    if e.kind() == ErrorKind::Disconnected {
-                        break;
-                    }
-                    tracing::warn!(plan_id = plan.plan_id, error = %e, "the sensor refused a plan");
+                if !self.apply(&plan) {
+                    break;
                 }
             }
             match self.sensor.read_frame(&mut sink) {
                 Ok(meta) => {
                     consecutive_other = 0;
+                    let last_of_frame = meta.stream == StreamKind::Roi
+                        || !self.streams.roi_in(meta.driver_sequence);
+                    if let Some(period) = self.frame_period.filter(|_| last_of_frame) {
+                        next_due = Some(meta.timestamp_ns + period.as_nanos() as u64);
+                    }
                     let Some((stream, mut loan)) = sink.pending.take() else {
                         tracing::error!("driver returned a frame without writing one");
                         continue;
@@ -196,6 +206,39 @@ impl CaptureStage {
         Ok(())
     }
 
+    /// Sends `plan` to the sensor; false when the sensor is gone.
+    fn apply(&mut self, plan: &RoiSchedule) -> bool {
+        match self.sensor.schedule(plan) {
+            Ok(()) => true,
+            Err(e) => {
+                self.shared.plan_errors.fetch_add(1, Ordering::Relaxed);
+                if e.kind() == ErrorKind::Disconnected {
+                    return false;
+                }
+                tracing::warn!(plan_id = plan.plan_id, error = %e, "the sensor refused a plan");
+                true
+            }
+        }
+    }
+
+    /// Applies plans as they arrive until `deadline` (CLOCK_MONOTONIC ns).
+    fn wait_for_plans(&mut self, deadline: u64) {
+        loop {
+            let now = monotonic_ns();
+            if now >= deadline || self.shutdown.is_requested() {
+                return;
+            }
+            match self.plans.recv_timeout(Duration::from_nanos(deadline - now)) {
+                Ok(plan) => {
+                    if !self.apply(&plan) {
+                        return;
+                    }
+                }
+                Err(_) => return,
+            }
+        }
+    }
+
     /// Retries until the sensor is back or shutdown; services stay up meanwhile.
     fn reconnect(&mut self, cause: &SensorError) {
         tracing::warn!(error = %cause, "sensor disconnected; reconnecting");
@@ -220,6 +263,12 @@ impl CaptureStage {
             delay = (delay * 2).min(Duration::from_millis(250));
         }
     }
+}
+
+/// How long before a frame is due the capture thread stops waiting for plans and asks for it:
+/// a tenth of the period, 1–5 ms (time for the schedule request to reach the sensor).
+fn plan_margin(period: Duration) -> u64 {
+    (period.as_nanos() as u64 / 10).clamp(1_000_000, 5_000_000)
 }
 
 fn stream_index(s: StreamKind) -> usize {

@@ -229,6 +229,10 @@ pub fn run_with(
         sensor,
         streams,
         plans: plan_rx,
+        frame_period: match &config.driver {
+            DriverConfig::Mock { pacing: fovea_drivers::usb::Pacing::FreeRunning, .. } => None,
+            _ => Some(Duration::from_secs_f64(1.0 / streams.fps)),
+        },
         shared: Arc::clone(&shared),
         shutdown: shutdown.clone(),
     };

@@ -140,6 +140,12 @@ impl StreamConfig {
         w != 0
     }
 
+    /// Whether the sensor reads the ROI in frame `sequence` (the device's sequence).
+    pub fn roi_in(&self, sequence: u64) -> bool {
+        self.enabled(StreamKind::Roi)
+            && (self.roi_period <= 1 || sequence.is_multiple_of(u64::from(self.roi_period)))
+    }
+
     /// Bytes of one frame of `stream` (rows are packed: stride = width × bytes per pixel).
     pub fn frame_len(&self, stream: StreamKind) -> usize {
         let (w, h) = self.output_size(stream);
