@@ -43,22 +43,6 @@ pub struct BoxKalman {
     r: f32,
 }
 
-fn transition() -> S8 {
-    let mut f = S8::identity();
-    for i in 0..4 {
-        f[(i, i + 4)] = 1.0;
-    }
-    f
-}
-
-fn observation() -> M4x8 {
-    let mut h = M4x8::zeros();
-    for i in 0..4 {
-        h[(i, i)] = 1.0;
-    }
-    h
-}
-
 fn measure(b: &BBox) -> V4 {
     let (cx, cy) = b.centre();
     V4::new(cx, cy, b.width(), b.height())
@@ -86,25 +70,39 @@ impl BoxKalman {
 
     /// Advances one frame.
     pub fn predict(&mut self) {
-        let f = transition();
-        self.x = f * self.x;
+        for i in 0..4 {
+            self.x[i] += self.x[i + 4];
+        }
         // Sizes never go negative.
         self.x[2] = self.x[2].max(1e-3);
         self.x[3] = self.x[3].max(1e-3);
         let q = (self.q * self.height()).powi(2);
-        self.p = f * self.p * f.transpose() + S8::identity() * q;
+        // F·P·Fᵀ by blocks (F = [[I, I], [0, I]], P = [[A, B], [Bᵀ, C]]):
+        // [[A + B + Bᵀ + C, B + C], [Bᵀ + C, C]]; a fraction of the dense product's work.
+        let a = self.p.fixed_view::<4, 4>(0, 0).into_owned();
+        let b = self.p.fixed_view::<4, 4>(0, 4).into_owned();
+        let bt = self.p.fixed_view::<4, 4>(4, 0).into_owned();
+        let c = self.p.fixed_view::<4, 4>(4, 4).into_owned();
+        self.p.fixed_view_mut::<4, 4>(0, 0).copy_from(&(a + b + bt + c));
+        self.p.fixed_view_mut::<4, 4>(0, 4).copy_from(&(b + c));
+        self.p.fixed_view_mut::<4, 4>(4, 0).copy_from(&(bt + c));
+        for i in 0..8 {
+            self.p[(i, i)] += q;
+        }
     }
 
     /// Corrects with a measured box.
     pub fn update(&mut self, b: &BBox) {
-        let h = observation();
-        let y = measure(b) - h * self.x;
+        // H selects the first four state components, so H·x, H·P·Hᵀ, P·Hᵀ and H·P are slices.
+        let y = measure(b) - self.x.fixed_rows::<4>(0);
         let r = (self.r * self.height()).powi(2);
-        let s = h * self.p * h.transpose() + SMatrix::<f32, 4, 4>::identity() * r;
+        let s = self.p.fixed_view::<4, 4>(0, 0) + SMatrix::<f32, 4, 4>::identity() * r;
         let Some(s_inv) = s.try_inverse() else { return };
-        let k = self.p * h.transpose() * s_inv;
+        let pht: SMatrix<f32, 8, 4> = self.p.fixed_columns::<4>(0).into_owned();
+        let hp: M4x8 = self.p.fixed_rows::<4>(0).into_owned();
+        let k = pht * s_inv;
         self.x += k * y;
-        self.p = (S8::identity() - k * h) * self.p;
+        self.p -= k * hp;
     }
 
     /// The current box.
@@ -129,6 +127,74 @@ impl BoxKalman {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    type D8 = SMatrix<f64, 8, 8>;
+
+    /// The textbook dense filter in f64, to check the block form against.
+    struct Dense {
+        x: SVector<f64, 8>,
+        p: D8,
+    }
+
+    impl Dense {
+        fn of(kf: &BoxKalman) -> Self {
+            Self { x: kf.x.cast(), p: kf.p.cast() }
+        }
+
+        /// One frame; returns the largest entry of the predicted covariance (the magnitude
+        /// that f32 rounding is relative to: the update cancels most of it).
+        fn step(&mut self, q: f64, r: f64, z: Option<&BBox>) -> f64 {
+            let mut f = D8::identity();
+            let mut h = SMatrix::<f64, 4, 8>::zeros();
+            for i in 0..4 {
+                f[(i, i + 4)] = 1.0;
+                h[(i, i)] = 1.0;
+            }
+            self.x = f * self.x;
+            let q = (q * self.x[3].max(1.0)).powi(2);
+            self.p = f * self.p * f.transpose() + D8::identity() * q;
+            let prior = self.p.abs().max();
+            if let Some(b) = z {
+                let y = measure(b).cast::<f64>() - h * self.x;
+                let r = (r * self.x[3].max(1.0)).powi(2);
+                let s = h * self.p * h.transpose() + SMatrix::<f64, 4, 4>::identity() * r;
+                let k = self.p * h.transpose() * s.try_inverse().unwrap();
+                self.x += k * y;
+                self.p = (D8::identity() - k * h) * self.p;
+            }
+            prior
+        }
+    }
+
+    #[test]
+    fn block_form_matches_the_dense_textbook_filter() {
+        let cfg = KalmanConfig::default();
+        let start = BBox::from_cxcywh(300.0, 200.0, 30.0, 60.0);
+        let mut fast = BoxKalman::new(&start, &cfg);
+        let mut dense = Dense::of(&fast);
+        for t in 1..60 {
+            let tf = t as f32;
+            let z = BBox::from_cxcywh(
+                300.0 + 4.0 * tf,
+                200.0 + (tf * 0.3).sin() * 9.0,
+                30.0 + tf * 0.1,
+                60.0,
+            );
+            let z = (t % 7 != 0).then_some(z);
+            fast.predict();
+            if let Some(b) = &z {
+                fast.update(b);
+            }
+            let scale = dense.step(0.001, 0.01, z.as_ref());
+            let dx = (fast.x.cast::<f64>() - dense.x).abs().max();
+            let dp = (fast.p.cast::<f64>() - dense.p).abs().max();
+            assert!(dx < 1e-3, "step {t}: state differs by {dx}");
+            assert!(
+                dp <= 1e-4 * scale,
+                "step {t}: covariance differs by {dp} (prior scale {scale})"
+            );
+        }
+    }
 
     #[test]
     fn learns_a_constant_velocity_and_predicts_it() {
