@@ -5,6 +5,7 @@
 #
 #   train/train.sh detector        # YOLO-11n detect (ball, player, referee, text)
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
+#   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
@@ -26,8 +27,8 @@ case "$what" in
       --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" \
-      --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw 288,480 --batch 16 \
-      --runs "$here/runs" --name fovea-yolo11n-det --out "$root/models/detector"
+      --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
+      --runs "$here/runs" --name fovea-yolo11n-det --out "$root/models/detector" ${RESUME:+--resume}
     ;;
   detector-obb)
     data="$here/data/obb"
@@ -35,8 +36,8 @@ case "$what" in
       --train "${TRAIN_IMAGES:-300}" --val "${VAL_IMAGES:-75}" --seed 2027 --labels obb
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" \
-      --epochs "${EPOCHS:-20}" --imgsz 480 --export-hw 288,480 --batch 16 \
-      --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector"
+      --epochs "${EPOCHS:-20}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
+      --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector" ${RESUME:+--resume}
     ;;
   *)
     echo "usage: train/train.sh detector|detector-obb" >&2

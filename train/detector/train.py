@@ -15,14 +15,13 @@ from pathlib import Path
 
 os.environ.setdefault("YOLO_OFFLINE", "1")
 
-import numpy as np  # noqa: E402
 import onnxruntime as ort  # noqa: E402
 import torch  # noqa: E402
 import ultralytics  # noqa: E402
 from ultralytics import YOLO  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from onnx_rewrite import rewrite  # noqa: E402
+from export import export  # noqa: E402
 
 
 def main() -> int:
@@ -31,12 +30,15 @@ def main() -> int:
     ap.add_argument("--data", required=True, help="data.yaml written by `fovea dataset detector`")
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--imgsz", type=int, default=480, help="training size (square, letterboxed)")
-    ap.add_argument("--export-hw", default="288,480", help="ONNX input height,width (multiples of 32)")
+    ap.add_argument("--export-hw", default="288,480;160,256",
+                    help="ONNX input height,width (multiples of 32); several separated by ';', the first is the saliency model")
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--name", required=True, help="model file stem, e.g. fovea-yolo11n-det")
     ap.add_argument("--out", required=True, help="folder for the ONNX file and the model card")
     ap.add_argument("--runs", default="runs")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue an interrupted run from RUNS/NAME/weights/last.pt; --epochs becomes its new length")
     args = ap.parse_args()
 
     out = Path(args.out)
@@ -45,7 +47,39 @@ def main() -> int:
     device = "0" if torch.cuda.is_available() else "cpu"
     yaml = "yolo11n.yaml" if args.task == "detect" else "yolo11n-obb.yaml"
     t0 = time.time()
-    model = YOLO(yaml, task=args.task)
+    if args.resume:
+        return_code = resume(runs / args.name / "weights" / "last.pt", args)
+        if return_code:
+            return return_code
+    else:
+        train(YOLO(yaml, task=args.task), args, runs, device)
+    train_s = time.time() - t0
+    finish(args, runs, device, yaml, train_s, out)
+    return 0
+
+
+def resume(last, args):
+    """Continues an interrupted run. Ultralytics keeps the schedule length in the checkpoint and
+    refuses to change it on resume, so the new length is written into the checkpoint first."""
+    if not last.exists():
+        print(f"--resume: {last} does not exist (nothing to resume)", file=sys.stderr)
+        return 2
+    ckpt = torch.load(last, map_location="cpu", weights_only=False)
+    done = int(ckpt.get("epoch", -1)) + 1
+    if args.epochs <= done:
+        print(f"--resume: {last} has finished {done} epochs already; pass --epochs > {done}", file=sys.stderr)
+        return 2
+    was = ckpt["train_args"]["epochs"]
+    ckpt["train_args"]["epochs"] = args.epochs
+    if isinstance(getattr(ckpt.get("model"), "args", None), dict):
+        ckpt["model"].args["epochs"] = args.epochs
+    torch.save(ckpt, last)
+    print(f"resuming {last} after epoch {done}: schedule {was} -> {args.epochs} epochs", flush=True)
+    YOLO(str(last)).train(resume=True, data=args.data)
+    return 0
+
+
+def train(model, args, runs, device):
     model.train(
         data=args.data,
         epochs=args.epochs,
@@ -63,7 +97,14 @@ def main() -> int:
         exist_ok=True,
         verbose=True,
     )
-    train_s = time.time() - t0
+
+
+def finish(args, runs, device, yaml, train_s, out):
+    """Validates best.pt, exports the ONNX files and writes the model card."""
+    results = runs / args.name / "results.csv"
+    if results.exists():  # cumulative over resumed runs
+        rows = [r.split(",") for r in results.read_text().split("\n") if r.strip()]
+        train_s = float(rows[-1][1])
     best = Path(model.trainer.save_dir) / "weights" / "best.pt"
     model = YOLO(str(best), task=args.task)
     metrics = model.val(data=args.data, imgsz=args.imgsz, batch=args.batch, split="val", plots=False,
@@ -78,17 +119,12 @@ def main() -> int:
     summary = {"precision": float(box.mp), "recall": float(box.mr), "mAP50": float(box.map50),
                "mAP50_95": float(box.map)}
 
-    h, w = (int(v) for v in args.export_hw.split(","))
-    exported = Path(model.export(format="onnx", imgsz=(h, w), dynamic=False, simplify=True, device="cpu"))
-    final = out / f"{args.name}-{w}x{h}.onnx"
-    n_softmax, p3_from = rewrite(str(exported), str(final))
-
-    # The rewrite must not change the outputs.
-    x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
-    a = ort.InferenceSession(str(exported), providers=["CPUExecutionProvider"]).run(None, {"images": x})[0]
-    b_out = ort.InferenceSession(str(final), providers=["CPUExecutionProvider"]).run(None, {"images": x})
-    diff = float(np.abs(a - b_out[0]).max())
-    assert diff < 1e-3, f"rewrite changed outputs by {diff}"
+    exports = []
+    for hw in args.export_hw.split(";"):
+        h, w = (int(v) for v in hw.split(","))
+        final = out / f"{args.name}-{w}x{h}.onnx"
+        exports.append((final, export(model, h, w, final)))
+    (final, facts), downstream = exports[0], exports[1:]
 
     card = {
         "task": args.task,
@@ -104,11 +140,8 @@ def main() -> int:
         "validation": summary,
         "validation_per_class": per_class,
         "onnx": final.name,
-        "onnx_input": [1, 3, h, w],
-        "onnx_outputs": {o.name: [d for d in o.shape] for o in ort.InferenceSession(str(final)).get_outputs()},
-        "softmax_rewritten": n_softmax,
-        "p3_from": p3_from,
-        "rewrite_max_abs_diff": diff,
+        **facts,
+        "downstream": [{"onnx": f.name, **x} for f, x in downstream],
         "parameters": int(sum(p.numel() for p in model.model.parameters())),
         "versions": {"ultralytics": ultralytics.__version__, "torch": torch.__version__,
                      "onnxruntime": ort.__version__, "python": platform.python_version()},
@@ -116,7 +149,6 @@ def main() -> int:
     (out / f"{args.name}.json").write_text(json.dumps(card, indent=2) + "\n")
     shutil.copy(best, runs / f"{args.name}-best.pt")
     print(json.dumps(card, indent=2))
-    return 0
 
 
 if __name__ == "__main__":
