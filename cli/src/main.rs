@@ -106,10 +106,10 @@ enum Command {
         /// Matches before a track is reported (default 3).
         #[arg(long)]
         min_hits: Option<u32>,
-        /// Kalman process noise variance (default 0.001).
+        /// Kalman process noise: std. dev. per frame, fraction of the box height (default 0.001).
         #[arg(long)]
         process_noise: Option<f32>,
-        /// Kalman measurement noise variance (default 0.01).
+        /// Kalman measurement noise: std. dev., fraction of the box height (default 0.01).
         #[arg(long)]
         measurement_noise: Option<f32>,
     },
@@ -254,7 +254,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             || cfg.kalman.process_noise <= 0.0
             || cfg.kalman.measurement_noise <= 0.0
         {
-            anyhow::bail!("--min-iou must be in [0, 1] and the noise variances positive");
+            anyhow::bail!("--min-iou must be in [0, 1] and the noise levels positive");
         }
         track::run(det, out, cfg)?;
         return Ok(());
