@@ -38,6 +38,9 @@ struct Args {
     /// Seconds of daemon run for the control delay (0: skip).
     #[arg(long, default_value_t = 12)]
     delay_seconds: u64,
+    /// Detector thread counts (`[detector] threads`) for the control-delay runs.
+    #[arg(long, default_value = "1,2", value_delimiter = ',')]
+    delay_threads: Vec<usize>,
     /// Python with onnxruntime (default: a venv made under the build folder from
     /// bench/tools/requirements.txt).
     #[arg(long)]
@@ -210,7 +213,7 @@ fn policy_us(policy: &mut dyn Policy, tracker: &Tracker) -> f64 {
 /// Runs the daemon in process on the mock sensor with the detector and the `largest` policy;
 /// returns each plan's control delay (frames from its source frame to the first frame it
 /// commanded) and the detector's p50.
-fn control_delays(args: &Args, seconds: u64) -> anyhow::Result<(Vec<u64>, f64)> {
+fn control_delays(args: &Args, seconds: u64, threads: usize) -> anyhow::Result<(Vec<u64>, f64)> {
     let dir = tempfile::tempdir()?;
     let tag: String = dir
         .path()
@@ -231,7 +234,7 @@ fn control_delays(args: &Args, seconds: u64) -> anyhow::Result<(Vec<u64>, f64)> 
     )?;
     let model = std::fs::canonicalize(&args.detector)?;
     let text = format!(
-        "[detector]\nmodel = \"{}\"\n[policy]\nkind = \"largest\"\n[stats]\nprint = false\n[services]\niceoryx2-config = \"{}\"\n",
+        "[detector]\nmodel = \"{}\"\nthreads = {threads}\n[policy]\nkind = \"largest\"\n[stats]\nprint = false\n[services]\niceoryx2-config = \"{}\"\n",
         model.display(),
         iox.display()
     );
@@ -361,17 +364,29 @@ fn main() -> anyhow::Result<()> {
     }
     println!("\ntracker update for 25 objects: {tracker_us:.1} µs (median of 1970 updates)");
     if args.delay_seconds > 0 {
-        eprintln!("running the daemon for {} s for the control delay ...", args.delay_seconds);
-        let (mut d, det_ms) = control_delays(&args, args.delay_seconds)?;
-        if d.is_empty() {
-            println!("\ncontrol delay: no plan reached a frame");
-        } else {
+        println!(
+            "\nend-to-end control delay at 30 fps (daemon with the mock sensor, detector, tracker, policy `largest`; frames from a plan's source frame to the first frame it commanded; paper: about 12.8 frames)\n"
+        );
+        println!(
+            "| detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
+        );
+        println!("| ---: | ---: | ---: | ---: | ---: |");
+        for &threads in &args.delay_threads {
+            eprintln!(
+                "running the daemon for {} s (detector threads {threads}) for the control delay ...",
+                args.delay_seconds
+            );
+            let (mut d, det_ms) = control_delays(&args, args.delay_seconds, threads)?;
+            if d.is_empty() {
+                println!("| {threads} | 0 | – | – | {det_ms:.1} |");
+                continue;
+            }
             d.sort_unstable();
             println!(
-                "\nend-to-end control delay at 30 fps (daemon, mock sensor, detector, tracker, `largest`): median {} frames, max {} frames over {} plans; detector p50 in the daemon {det_ms:.1} ms (paper: about 12.8 frames)",
+                "| {threads} | {} | {} | {} | {det_ms:.1} |",
+                d.len(),
                 d[d.len() / 2],
-                d[d.len() - 1],
-                d.len()
+                d[d.len() - 1]
             );
         }
     }
