@@ -192,14 +192,14 @@ pub fn run(spec: &DatasetSpec, out: &Path) -> anyhow::Result<()> {
             path = std::fs::canonicalize(out)?.display(),
         ),
     )?;
-    println!(
-        "wrote {total} images ({w}x{h}) to {}: labels ball {}, player {}, referee {}, text {}",
-        out.display(),
-        labels_written[0],
-        labels_written[1],
-        labels_written[2],
-        labels_written[3]
-    );
+    let counts = match spec.kind {
+        LabelKind::Detect => format!(
+            "ball {}, player {}, referee {}, text {}",
+            labels_written[0], labels_written[1], labels_written[2], labels_written[3]
+        ),
+        LabelKind::Obb => format!("text {}", labels_written[0]),
+    };
+    println!("wrote {total} images ({w}x{h}) to {}: labels {counts}", out.display());
     Ok(())
 }
 

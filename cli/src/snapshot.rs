@@ -65,6 +65,12 @@ pub fn run(
             // The newest detections and tracks at or before this frame.
             let d = det_msgs.iter().rev().find(|m| m.sequence <= rh.sequence);
             let t = track_msgs.iter().rev().find(|m| m.sequence <= rh.sequence);
+            // With a detector running, wait (up to half the timeout) for a pair that has
+            // detections and tracks to draw: the first messages arrive a few frames late.
+            let missing = (dets.is_some() && d.is_none()) || (tracks.is_some() && t.is_none());
+            if missing && start.elapsed() < timeout / 2 {
+                continue;
+            }
             return write(out, fh, fpx, *freceived, rh, rpx, now_ns(), d, t);
         }
     }

@@ -66,6 +66,9 @@ def resume(last, args):
         return 2
     ckpt = torch.load(last, map_location="cpu", weights_only=False)
     done = int(ckpt.get("epoch", -1)) + 1
+    if done == 0:  # Ultralytics marks a finished run with epoch -1
+        print(f"--resume: {last} is a finished run; validating and exporting it", flush=True)
+        return 0
     if args.epochs <= done:
         print(f"--resume: {last} has finished {done} epochs already; pass --epochs > {done}", file=sys.stderr)
         return 2
@@ -102,10 +105,10 @@ def train(model, args, runs, device):
 def finish(args, runs, device, yaml, train_s, out):
     """Validates best.pt, exports the ONNX files and writes the model card."""
     results = runs / args.name / "results.csv"
-    if results.exists():  # cumulative over resumed runs
-        rows = [r.split(",") for r in results.read_text().split("\n") if r.strip()]
-        train_s = float(rows[-1][1])
-    best = Path(model.trainer.save_dir) / "weights" / "best.pt"
+    if results.exists():  # its time column restarts at 0 in a resumed run: add the segments
+        times = [float(r.split(",")[1]) for r in results.read_text().split("\n")[1:] if r.strip()]
+        train_s = sum(t for t, nxt in zip(times, times[1:] + [0.0]) if nxt < t)
+    best = runs / args.name / "weights" / "best.pt"
     model = YOLO(str(best), task=args.task)
     metrics = model.val(data=args.data, imgsz=args.imgsz, batch=args.batch, split="val", plots=False,
                         device=device, project=str(runs), name=f"{args.name}-val", exist_ok=True)

@@ -1,0 +1,175 @@
+//! The committed, trained saliency models (`models/detector/`) on frames the renderer makes for
+//! scenes that were not in the training set: the detector finds the objects where the ground
+//! truth says they are, with the right class, in the FFoV and in full-resolution windows.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::path::PathBuf;
+
+use fovea_perception::detector::{
+    DetectorConfig, FrameFormat, FrameView, YoloDetector, YoloVariant,
+};
+use fovea_perception::{BBox, Detection, NmsMode};
+use fovea_scene::{GroundTruth, ImageMut, Layout, ObjectClass, PixelRect, Scene, SceneConfig};
+
+fn model(name: &str) -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/detector").join(name);
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// A scene seed the training set never used (its scenes have 64-bit hashed seeds).
+fn held_out_scene(seed: u64) -> Scene {
+    Scene::new(SceneConfig { seed, players: 12, text_patches: 6, ..SceneConfig::default() })
+        .unwrap()
+}
+
+fn render(scene: &Scene, seq: u64, window: PixelRect, w: u32, h: u32) -> Vec<u8> {
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    let mut img = ImageMut {
+        data: &mut buf,
+        width: w,
+        height: h,
+        stride: w as usize * 3,
+        layout: Layout::Rgb24,
+    };
+    scene.render(seq, window, &mut img).unwrap();
+    buf
+}
+
+/// Ground truth of `window`, in the output pixels of a `w × h` rendering, of objects wholly
+/// inside the window.
+fn truth_in(gt: &[GroundTruth], window: PixelRect, w: u32, h: u32) -> Vec<(ObjectClass, BBox)> {
+    let (sx, sy) = (w as f32 / window.width as f32, h as f32 / window.height as f32);
+    gt.iter()
+        .filter_map(|g| {
+            let b = BBox::from_xywh(
+                (g.bbox.x - window.x as f32) * sx,
+                (g.bbox.y - window.y as f32) * sy,
+                g.bbox.w * sx,
+                g.bbox.h * sy,
+            );
+            let inside = b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= w as f32 && b.y2 <= h as f32;
+            inside.then_some((g.class, b))
+        })
+        .collect()
+}
+
+#[derive(Default, Debug)]
+struct Counts {
+    truths: [u32; 4],
+    found: [u32; 4],
+    detections: u32,
+    correct: u32,
+}
+
+impl Counts {
+    fn add(&mut self, truth: &[(ObjectClass, BBox)], dets: &[Detection]) {
+        for (c, b) in truth {
+            self.truths[*c as usize] += 1;
+            if dets.iter().any(|d| d.class == *c as u32 && d.bbox.iou(b) >= 0.5) {
+                self.found[*c as usize] += 1;
+            }
+        }
+        for d in dets {
+            self.detections += 1;
+            if truth.iter().any(|(c, b)| d.class == *c as u32 && d.bbox.iou(b) >= 0.5) {
+                self.correct += 1;
+            }
+        }
+    }
+    fn recall(&self, c: ObjectClass) -> f64 {
+        f64::from(self.found[c as usize]) / f64::from(self.truths[c as usize].max(1))
+    }
+    fn precision(&self) -> f64 {
+        f64::from(self.correct) / f64::from(self.detections.max(1))
+    }
+}
+
+fn detector(name: &str, variant: YoloVariant) -> YoloDetector {
+    let cfg = DetectorConfig {
+        variant,
+        confidence: 0.25,
+        nms_iou: 0.5,
+        nms: NmsMode::ClassAware,
+        ..DetectorConfig::default()
+    };
+    YoloDetector::new(&model(name), cfg).unwrap()
+}
+
+#[test]
+fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
+    let mut det = detector("fovea-yolo11n-det-480x288.onnx", YoloVariant::Detect);
+    let facts = det.facts();
+    assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 4));
+    let mut counts = Counts::default();
+    let mut out = Vec::new();
+    let mut gt = Vec::new();
+    let sensor = PixelRect::new(0, 0, 1920, 1080);
+    for (seed, seq) in [(7, 0), (7, 450), (11, 90), (13, 3000), (17, 77)] {
+        let scene = held_out_scene(seed);
+        let px = render(&scene, seq, sensor, 480, 270);
+        let view = FrameView {
+            data: &px,
+            width: 480,
+            height: 270,
+            stride: 480 * 3,
+            format: FrameFormat::Rgb24,
+        };
+        det.detect(&view, &mut out).unwrap();
+        scene.ground_truth(seq, &mut gt);
+        counts.add(&truth_in(&gt, sensor, 480, 270), &out);
+        // The stride-8 feature map of this frame comes with it.
+        let fm = det.feature_map().expect("the export carries p3");
+        assert_eq!((fm.height, fm.width), (288 / 8, 480 / 8));
+        assert_eq!(fm.data.len(), fm.channels * fm.height * fm.width);
+        assert!(fm.data.iter().all(|v| v.is_finite()));
+    }
+    eprintln!("{counts:?}");
+    // Regression guards at what the committed model does (models/detector/README.md): at the
+    // daemon's confidence 0.25 it found 60/60 players and 16/24 text patches, with 77 of 83
+    // detections correct. It misses the ball (2-3 px in the FFoV) and the referee (taken for
+    // a player), so those are not asserted.
+    assert!(counts.recall(ObjectClass::Player) >= 0.9, "player recall {counts:?}");
+    assert!(counts.recall(ObjectClass::Text) >= 0.5, "text recall {counts:?}");
+    assert!(counts.precision() >= 0.85, "precision {counts:?}");
+}
+
+#[test]
+fn the_saliency_model_also_reads_full_resolution_windows() {
+    // The downstream use: crops of the acquired pixels at full resolution (the ROI).
+    let mut det = detector("fovea-yolo11n-det-480x288.onnx", YoloVariant::Detect);
+    let mut counts = Counts::default();
+    let mut out = Vec::new();
+    let mut gt = Vec::new();
+    for (seed, seq) in [(7, 30), (11, 600), (13, 1200), (19, 5)] {
+        let scene = held_out_scene(seed);
+        scene.ground_truth(seq, &mut gt);
+        // Centre a 480 × 270 full-resolution window on two players and two text patches.
+        let players = gt.iter().filter(|g| g.class == ObjectClass::Player).take(2);
+        let texts = gt.iter().filter(|g| g.class == ObjectClass::Text).take(2);
+        for g in players.chain(texts) {
+            let window = PixelRect::centred_at(
+                f64::from(g.bbox.x + g.bbox.w / 2.0),
+                f64::from(g.bbox.y + g.bbox.h / 2.0),
+                480,
+                270,
+                1920,
+                1080,
+            );
+            let px = render(&scene, seq, window, 480, 270);
+            let view = FrameView {
+                data: &px,
+                width: 480,
+                height: 270,
+                stride: 480 * 3,
+                format: FrameFormat::Rgb24,
+            };
+            det.detect(&view, &mut out).unwrap();
+            counts.add(&truth_in(&gt, window, 480, 270), &out);
+        }
+    }
+    eprintln!("{counts:?}");
+    // The committed model found 13/13 players here, 14 of 21 detections correct; text at full
+    // resolution is found weakly (scores 0.1-0.3, loose boxes: 1/19), a known limitation.
+    assert!(counts.recall(ObjectClass::Player) >= 0.9, "player recall {counts:?}");
+    assert!(counts.precision() >= 0.6, "precision {counts:?}");
+}
