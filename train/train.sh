@@ -31,12 +31,15 @@ case "$what" in
       --runs "$here/runs" --name fovea-yolo11n-det --out "$root/models/detector" ${RESUME:+--resume}
     ;;
   detector-obb)
+    # Text as oriented boxes; initialised from the trained detect model (run `detector` first).
+    init="$here/runs/fovea-yolo11n-det-best.pt"
+    [[ -f "$init" ]] || { echo "train.sh detector-obb: $init missing; run train/train.sh detector first" >&2; exit 2; }
     data="$here/data/obb"
     "$root/target/release/fovea" dataset detector --out "$data" \
-      --train "${TRAIN_IMAGES:-300}" --val "${VAL_IMAGES:-75}" --seed 2027 --labels obb
+      --train "${TRAIN_IMAGES:-200}" --val "${VAL_IMAGES:-50}" --seed 2027 --labels obb
     cd "$here"
-    "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" \
-      --epochs "${EPOCHS:-20}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
+    "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" --init "$init" \
+      --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector" ${RESUME:+--resume}
     ;;
   *)

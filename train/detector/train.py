@@ -37,6 +37,7 @@ def main() -> int:
     ap.add_argument("--name", required=True, help="model file stem, e.g. fovea-yolo11n-det")
     ap.add_argument("--out", required=True, help="folder for the ONNX file and the model card")
     ap.add_argument("--runs", default="runs")
+    ap.add_argument("--init", help="a .pt whose matching layers initialise the model (e.g. the trained detect model for the OBB variant)")
     ap.add_argument("--resume", action="store_true",
                     help="continue an interrupted run from RUNS/NAME/weights/last.pt; --epochs becomes its new length")
     args = ap.parse_args()
@@ -52,7 +53,10 @@ def main() -> int:
         if return_code:
             return return_code
     else:
-        train(YOLO(yaml, task=args.task), args, runs, device)
+        model = YOLO(yaml, task=args.task)
+        if args.init:
+            model.load(args.init)  # copies the layers whose names and shapes match
+        train(model, args, runs, device)
     train_s = time.time() - t0
     finish(args, runs, device, yaml, train_s, out)
     return 0
@@ -132,7 +136,8 @@ def finish(args, runs, device, yaml, train_s, out):
     card = {
         "task": args.task,
         "architecture": yaml,
-        "initialisation": "random (from yaml, no pretrained weights)",
+        "initialisation": f"from {Path(args.init).name} where layers match, else random" if args.init
+        else "random (from yaml, no pretrained weights)",
         "classes": {int(k): v for k, v in names.items()},
         "data": str(Path(args.data).read_text().splitlines()[0].lstrip("# ")),
         "epochs": args.epochs,
