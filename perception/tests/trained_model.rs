@@ -35,6 +35,11 @@ fn render(scene: &Scene, seq: u64, window: PixelRect, w: u32, h: u32) -> Vec<u8>
     buf
 }
 
+/// A 480 × 270 RGB frame.
+fn view(px: &[u8]) -> FrameView<'_> {
+    FrameView { data: px, width: 480, height: 270, stride: 480 * 3, format: FrameFormat::Rgb24 }
+}
+
 /// Ground truth of `window`, in the output pixels of a `w × h` rendering, of objects wholly
 /// inside the window.
 fn truth_in(gt: &[GroundTruth], window: PixelRect, w: u32, h: u32) -> Vec<(ObjectClass, BBox)> {
@@ -107,13 +112,7 @@ fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
     for (seed, seq) in [(7, 0), (7, 450), (11, 90), (13, 3000), (17, 77)] {
         let scene = held_out_scene(seed);
         let px = render(&scene, seq, sensor, 480, 270);
-        let view = FrameView {
-            data: &px,
-            width: 480,
-            height: 270,
-            stride: 480 * 3,
-            format: FrameFormat::Rgb24,
-        };
+        let view = view(&px);
         det.detect(&view, &mut out).unwrap();
         scene.ground_truth(seq, &mut gt);
         counts.add(&truth_in(&gt, sensor, 480, 270), &out);
@@ -156,13 +155,7 @@ fn the_saliency_model_also_reads_full_resolution_windows() {
                 1080,
             );
             let px = render(&scene, seq, window, 480, 270);
-            let view = FrameView {
-                data: &px,
-                width: 480,
-                height: 270,
-                stride: 480 * 3,
-                format: FrameFormat::Rgb24,
-            };
+            let view = view(&px);
             det.detect(&view, &mut out).unwrap();
             counts.add(&truth_in(&gt, window, 480, 270), &out);
         }
@@ -172,4 +165,36 @@ fn the_saliency_model_also_reads_full_resolution_windows() {
     // resolution is found weakly (scores 0.1-0.3, loose boxes: 1/19), a known limitation.
     assert!(counts.recall(ObjectClass::Player) >= 0.9, "player recall {counts:?}");
     assert!(counts.precision() >= 0.6, "precision {counts:?}");
+}
+
+#[test]
+fn the_obb_variant_runs_through_tract_and_decodes_oriented_boxes() {
+    // The OBB export (text as oriented boxes): one class, the angle channel, the stride-8 map.
+    let mut det = YoloDetector::new(
+        &model("fovea-yolo11n-obb-text-480x288.onnx"),
+        DetectorConfig {
+            variant: YoloVariant::Obb,
+            confidence: 0.01,
+            nms_iou: 0.5,
+            nms: NmsMode::ClassAgnostic,
+            ..DetectorConfig::default()
+        },
+    )
+    .unwrap();
+    let facts = det.facts();
+    assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 1));
+    let scene = held_out_scene(23);
+    let px = render(&scene, 40, PixelRect::new(0, 0, 1920, 1080), 480, 270);
+    let view = view(&px);
+    let mut out: Vec<Detection> = Vec::new();
+    det.detect(&view, &mut out).unwrap();
+    let fm = det.feature_map().expect("the export carries p3");
+    assert_eq!((fm.height, fm.width), (36, 60));
+    for d in &out {
+        assert_eq!(d.class, 0);
+        assert!(d.angle.is_finite() && d.obb_size.0 > 0.0 && d.obb_size.1 > 0.0, "{d:?}");
+        // The tracked box is the oriented box's axis-aligned hull, inside the frame.
+        assert!(d.bbox.x1 >= 0.0 && d.bbox.y1 >= 0.0 && d.bbox.x2 <= 480.0 && d.bbox.y2 <= 270.0);
+    }
+    eprintln!("{} oriented boxes at confidence 0.01", out.len());
 }
