@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use anyhow::{Context as _, bail};
 use fovea_eval::report::{aggregate, markdown, svg};
-use fovea_eval::{Detectors, EvalSpec, RunResult, Task, run_scene_budget};
+use fovea_eval::{Detectors, EvalSpec, Method, RunResult, Task, replicate_full, run_scene_budget};
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, YoloDetector};
 
@@ -37,6 +37,22 @@ fn load(bytes: &[u8], confidence: f32) -> anyhow::Result<YoloDetector> {
     Ok(YoloDetector::new(bytes, cfg)?)
 }
 
+/// Progress lines one (scene, budget) job reports: the saliency pass (when a foveated method
+/// runs) and one per run; `follow` has no text run, and the full-resolution reference runs at
+/// the first budget only.
+fn progress_steps(spec: &EvalSpec, budget: f64) -> usize {
+    let has = |m: Method| spec.methods.contains(&m);
+    let text = spec.tasks.contains(&Task::Text);
+    let mut n = spec.methods.len() * spec.tasks.len();
+    if has(Method::Follow) && text {
+        n -= 1;
+    }
+    if has(Method::Full) && spec.budgets.first() != Some(&budget) {
+        n -= spec.tasks.len();
+    }
+    n + usize::from(spec.methods.iter().any(|m| m.is_foveated()))
+}
+
 /// Runs `fovea eval`.
 pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(args.scenes)
@@ -56,8 +72,7 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
 
     let jobs: Vec<(usize, f64)> =
         (0..spec.scenes.len()).flat_map(|s| spec.budgets.iter().map(move |b| (s, *b))).collect();
-    let per_job = spec.methods.len() * spec.tasks.len() + 1;
-    let total = jobs.len() * per_job;
+    let total: usize = jobs.iter().map(|&(_, b)| progress_steps(&spec, b)).sum();
     let done = AtomicUsize::new(0);
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<RunResult>> = Mutex::new(Vec::new());
@@ -125,6 +140,7 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
         bail!("interrupted; nothing written");
     }
     let mut results = results.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+    replicate_full(&spec, &mut results);
     results.sort_by(|a, b| {
         (a.seed, a.task, a.method)
             .cmp(&(b.seed, b.task, b.method))

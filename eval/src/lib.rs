@@ -14,5 +14,5 @@ pub mod report;
 pub mod sim;
 pub mod spec;
 
-pub use sim::{Detectors, RunResult, run_scene_budget};
+pub use sim::{Detectors, RunResult, replicate_full, run_scene_budget};
 pub use spec::{EvalSpec, Method, SceneSpec, Task};

@@ -228,15 +228,9 @@ pub fn run_scene_budget(
                 continue; // nothing to condition on
             }
             if method == Method::Full && budget != spec.budgets[0] {
-                // The reference ignores the budget: computed once, reported at every budget.
-                if let Some(r) = results
-                    .iter()
-                    .find(|r: &&RunResult| r.method == Method::Full && r.task == task)
-                    .cloned()
-                {
-                    results.push(RunResult { budget, ..r });
-                    continue;
-                }
+                // The reference ignores the budget: run at the first budget only and copied
+                // to the others by `replicate_full`.
+                continue;
             }
             let target = target_of(task, scene_spec, &truth);
             let windows = if method.is_foveated() {
@@ -317,6 +311,17 @@ pub fn run_scene_budget(
         }
     }
     results
+}
+
+/// Copies each full-resolution result of the first budget to every other budget (the
+/// reference reads the whole sensor whatever the budget, so it is simulated once per scene).
+pub fn replicate_full(spec: &EvalSpec, results: &mut Vec<RunResult>) {
+    let Some(&first) = spec.budgets.first() else { return };
+    let full: Vec<RunResult> =
+        results.iter().filter(|r| r.method == Method::Full && r.budget == first).cloned().collect();
+    for &budget in &spec.budgets[1..] {
+        results.extend(full.iter().map(|r| RunResult { budget, ..r.clone() }));
+    }
 }
 
 /// The ROI window of every frame for a foveated method: the saliency pipeline in lock-step.
