@@ -1,0 +1,99 @@
+//! `fovea eval` end to end on a small scene file: the committed detector, every kind of
+//! method, two budgets; outputs written, budgets respected, the full-resolution reference the
+//! same at every budget, the oracle keeping its target in the ROI, and the same numbers on a
+//! second run (lock-step, deterministic).
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::path::Path;
+use std::process::Command;
+
+use fovea_system_tests::bin;
+
+const SCENES: &str = r#"
+sensor = [1920, 1080]
+fps = 30.0
+frames = 24
+budgets = [0.125, 0.0625]
+methods = ["full", "oracle", "spatial", "temporal", "largest", "follow"]
+tasks = ["player", "text"]
+text-min-height-px = 12.0
+history = 4
+horizon = 16
+replan-interval = 8
+control-delay = 4
+confidence = 0.25
+
+[[scene]]
+seed = 101
+"#;
+
+fn eval(dir: &Path, out: &str) -> (serde_json::Value, String) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let scenes = dir.join("scenes.toml");
+    std::fs::write(&scenes, SCENES).unwrap();
+    let out = dir.join(out);
+    let o = Command::new(bin("fovea"))
+        .current_dir(&root)
+        .args(["eval", "--scenes", scenes.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--downstream", "models/detector/fovea-yolo11n-det-256x160.onnx"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{stderr}");
+    for f in ["results.json", "tables.md", "plot.svg"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let json = serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap();
+    (json, stderr)
+}
+
+fn run<'a>(
+    runs: &'a [serde_json::Value],
+    method: &str,
+    task: &str,
+    budget: f64,
+) -> &'a serde_json::Value {
+    runs.iter()
+        .find(|r| {
+            r["method"] == method && r["task"] == task && r["budget"].as_f64() == Some(budget)
+        })
+        .unwrap_or_else(|| panic!("no run {method} {task} {budget}"))
+}
+
+#[test]
+fn eval_scores_every_method_at_every_budget_deterministically() {
+    let dir = tempfile::tempdir().unwrap();
+    let (json, stderr) = eval(dir.path(), "a");
+    assert!(stderr.contains("100%"), "progress reaches 100 %: {stderr}");
+    let runs = json["runs"].as_array().unwrap();
+    // 6 methods x 2 tasks, minus follow on text, at each of 2 budgets.
+    assert_eq!(runs.len(), 2 * (6 * 2 - 1), "{runs:?}");
+    for r in runs {
+        let budget = r["budget"].as_f64().unwrap();
+        let px = r["pixels_read"].as_f64().unwrap();
+        match r["method"].as_str().unwrap() {
+            "full" => assert!((px - 1.0).abs() < 1e-9),
+            // Temporal reads a full frame every k-th frame: over 24 frames that is 3/24 at 1/8.
+            "temporal" => assert!((px - budget).abs() <= budget * 0.35, "{r}"),
+            _ => assert!((px - budget).abs() <= budget * 0.01, "{r}"),
+        }
+        assert!(r["target_in_roi"].as_f64().unwrap() <= 1.0);
+    }
+    for task in ["player", "text"] {
+        let a = run(runs, "full", task, 0.125);
+        let b = run(runs, "full", task, 0.0625);
+        assert_eq!(a["iou"], b["iou"]);
+        assert_eq!(a["text_recall"], b["text_recall"]);
+    }
+    // Ground-truth pixels: full resolution reads every text patch that appeared whole; the
+    // oracle keeps the player in the ROI; spatial downsampling never has it there.
+    assert_eq!(run(runs, "full", "text", 0.125)["text_recall"], 1.0);
+    assert!(run(runs, "oracle", "player", 0.125)["target_in_roi"].as_f64().unwrap() > 0.7);
+    assert_eq!(run(runs, "spatial", "player", 0.125)["target_in_roi"], 0.0);
+    let tables = std::fs::read_to_string(dir.path().join("a/tables.md")).unwrap();
+    assert!(tables.contains("| player (tracking IoU) | 1/8 |"), "{tables}");
+    assert!(tables.contains("| text (text recall) | 1/16 |"), "{tables}");
+
+    let (again, _) = eval(dir.path(), "b");
+    assert_eq!(json["runs"], again["runs"], "a second run gives other numbers");
+}
