@@ -142,16 +142,24 @@ fn the_shipped_daemon_detects_tracks_and_plans_on_objects() {
     assert!(precision >= 0.8, "precision of confident detections {precision:.2}");
     assert!(recall >= 0.6, "player recall {recall:.2}");
 
-    // Tracks: confirmed tracks persist over frames with the same id and class.
+    // Tracks: confirmed tracks persist over frames with the same id. A track takes the class
+    // of its latest detection, and this detector sometimes calls the referee a player, so a
+    // class may change, but rarely.
     assert!(!track_msgs.is_empty());
     let mut seen: HashMap<u64, (u32, usize)> = HashMap::new();
+    let (mut observations, mut changes) = (0usize, 0usize);
     for m in &track_msgs {
         for t in &m.tracks[..m.count as usize] {
             let e = seen.entry(t.id).or_insert((t.class, 0));
-            assert_eq!(e.0, t.class, "track {} changed class", t.id);
+            if e.0 != t.class {
+                changes += 1;
+                e.0 = t.class;
+            }
             e.1 += 1;
+            observations += 1;
         }
     }
+    assert!(changes * 20 <= observations, "{changes} class changes in {observations}");
     assert!(seen.values().any(|(_, n)| *n >= 10), "no track lived 10 frames: {seen:?}");
 
     // Plans: by the largest-object policy, their windows on tracked objects.
@@ -203,7 +211,9 @@ fn the_shipped_daemon_detects_tracks_and_plans_on_objects() {
     let out = domain.fovea(&["stat", "--duration", "2.5"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
-    assert!(text.contains("detector"), "{text}");
+    assert!(text.contains("detector p50"), "{text}");
+    assert!(text.contains("control delay"), "{text}");
+    assert!(text.contains(" fr"), "a control delay in frames: {text}");
     let snap = tempfile::tempdir().unwrap();
     let out = domain.fovea(&["snapshot", "--out", snap.path().to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

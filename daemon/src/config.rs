@@ -1285,6 +1285,31 @@ mod tests {
     }
 
     #[test]
+    fn the_papers_out_of_the_box_detector_setting_is_expressible() {
+        let dir = std::env::temp_dir().join(format!("fovea-paperdet-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("m.onnx"), b"not checked until the daemon loads it").unwrap();
+        let c = DaemonConfig::parse(
+            "[detector]\nmodel = \"m.onnx\"\nvariant = \"obb\"\nconfidence = 0.02\nnms-iou = 0.1\nnms = \"class-agnostic\"\n",
+            "t.toml",
+            &dir,
+        )
+        .unwrap();
+        let d = c.detector.unwrap().config;
+        assert_eq!((d.confidence, d.nms_iou), (0.02, 0.1));
+        assert_eq!(d.nms, fovea_perception::NmsMode::ClassAgnostic);
+        assert_eq!(d.variant, fovea_perception::detector::YoloVariant::Obb);
+        let e = DaemonConfig::parse(
+            "[detector]\nmodel = \"m.onnx\"\nnms = \"greedy\"\n",
+            "t.toml",
+            &dir,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("detector.nms"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn the_shipped_configs_are_valid() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
         let mut n = 0;
