@@ -33,6 +33,9 @@ def main() -> int:
     ap.add_argument("--export-hw", default="288,480;160,256",
                     help="ONNX input height,width (multiples of 32); several separated by ';', the first is the saliency model")
     ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--nbs", type=int, default=64,
+                    help="nominal batch: gradients are accumulated to it (Ultralytics' default 64); "
+                         "equal to --batch steps the optimiser every batch, for small data sets")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--name", required=True, help="model file stem, e.g. fovea-yolo11n-det")
     ap.add_argument("--out", required=True, help="folder for the ONNX file and the model card")
@@ -92,6 +95,7 @@ def train(model, args, runs, device):
         epochs=args.epochs,
         imgsz=args.imgsz,
         batch=args.batch,
+        nbs=args.nbs,
         workers=args.workers,
         device=device,
         amp=device != "cpu",
@@ -143,6 +147,7 @@ def finish(args, runs, device, yaml, train_s, out):
         "epochs": args.epochs,
         "imgsz_train": args.imgsz,
         "batch": args.batch,
+        "nominal_batch": args.nbs,
         "device": device if device == "cpu" else torch.cuda.get_device_name(0),
         "training_seconds": round(train_s),
         "validation": summary,
