@@ -68,7 +68,8 @@ pub struct HistoryEntry {
 pub struct Track {
     /// Id, unique within the tracker, never reused.
     pub id: u64,
-    /// Class of the last matched detection.
+    /// The class most of its matched detections had (ties: the latest), so that a detector
+    /// that now and then calls a referee a player does not flip the track.
     pub class: u32,
     /// Score of the last matched detection.
     pub score: f32,
@@ -83,6 +84,25 @@ pub struct Track {
     pub first_frame: u64,
     last_detection: BBox,
     history: VecDeque<HistoryEntry>,
+    /// Matched detections per class: `(class, count)`, a handful of entries at most.
+    class_votes: Vec<(u32, u32)>,
+}
+
+impl Track {
+    /// Counts a matched detection of `class` and updates [`Track::class`] to the majority.
+    fn vote(&mut self, class: u32) {
+        match self.class_votes.iter_mut().find(|(c, _)| *c == class) {
+            Some(v) => v.1 += 1,
+            None => self.class_votes.push((class, 1)),
+        }
+        let latest = self.class_votes.iter().find(|(c, _)| *c == class).map_or(0, |v| v.1);
+        let best = self.class_votes.iter().map(|v| v.1).max().unwrap_or(0);
+        if latest >= best {
+            self.class = class;
+        } else if let Some(&(c, _)) = self.class_votes.iter().find(|v| v.1 == best) {
+            self.class = c;
+        }
+    }
 }
 
 impl Track {
@@ -248,6 +268,7 @@ impl Tracker {
                 first_frame: frame,
                 last_detection: d.bbox,
                 history,
+                class_votes: vec![(d.class, 1)],
             });
             self.next_id += 1;
         }
@@ -289,7 +310,7 @@ impl Tracker {
             t.time_since_update = 0;
             t.hits += 1;
             t.hit_streak += 1;
-            t.class = d.class;
+            t.vote(d.class);
             t.score = d.score;
             t.last_detection = d.bbox;
             let frame = self.last_frame.unwrap_or(0);
@@ -354,6 +375,24 @@ mod tests {
         // The filled boxes follow the motion.
         let filled = t.tracks()[0].history().nth(1).unwrap().bbox;
         assert!((filled.x1 - 20.0).abs() < 1.5, "{filled:?}");
+    }
+
+    #[test]
+    fn a_track_keeps_its_majority_class_through_an_odd_detection() {
+        let mut t = Tracker::new(TrackerConfig::default());
+        for f in 0..5 {
+            t.update(f, &[det(100.0 + f as f32, 100.0, 1)]);
+        }
+        // One detection of another class (no same-class candidate, so the second stage
+        // matches it): the track stays class 1.
+        t.update(5, &[det(105.0, 100.0, 2)]);
+        assert_eq!(t.tracks().len(), 1);
+        assert_eq!(t.tracks()[0].class, 1);
+        // Once class 2 is the majority, the track follows it.
+        for f in 6..12 {
+            t.update(f, &[det(100.0 + f as f32, 100.0, 2)]);
+        }
+        assert_eq!(t.tracks()[0].class, 2);
     }
 
     #[test]
