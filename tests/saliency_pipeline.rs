@@ -142,9 +142,9 @@ fn the_shipped_daemon_detects_tracks_and_plans_on_objects() {
     assert!(precision >= 0.8, "precision of confident detections {precision:.2}");
     assert!(recall >= 0.6, "player recall {recall:.2}");
 
-    // Tracks: confirmed tracks persist over frames with the same id. A track takes the class
-    // of its latest detection, and this detector sometimes calls the referee a player, so a
-    // class may change, but rarely.
+    // Tracks: confirmed tracks persist over frames with the same id. A track's class is the
+    // majority of its detections' classes, and this detector sometimes calls the referee a
+    // player, so a class may still change, but rarely.
     assert!(!track_msgs.is_empty());
     let mut seen: HashMap<u64, (u32, usize)> = HashMap::new();
     let (mut observations, mut changes) = (0usize, 0usize);
