@@ -20,6 +20,8 @@ use fovea_perception::{BBox, Detection, Tracker, TrackerConfig};
 use fovea_scene::{ImageMut, Layout, PixelRect, Scene, SceneConfig};
 use fovea_shm::{CameraName, Shm, Topic};
 
+mod domain;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "fovea-bench-runtime",
@@ -214,24 +216,8 @@ fn policy_us(policy: &mut dyn Policy, tracker: &Tracker) -> f64 {
 /// returns each plan's control delay (frames from its source frame to the first frame it
 /// commanded) and the detector's p50.
 fn control_delays(args: &Args, seconds: u64, threads: usize) -> anyhow::Result<(Vec<u64>, f64)> {
-    let dir = tempfile::tempdir()?;
-    let tag: String = dir
-        .path()
-        .file_name()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .chars()
-        .filter(char::is_ascii_alphanumeric)
-        .collect();
-    let iox = dir.path().join("iceoryx2.toml");
-    std::fs::create_dir_all(dir.path().join("iox"))?;
-    std::fs::write(
-        &iox,
-        format!(
-            "[global]\nroot-path = \"{}/iox/\"\nprefix = \"fbr{tag}_\"\n",
-            dir.path().display()
-        ),
-    )?;
+    let domain = domain::private_domain("fbr")?;
+    let (dir, iox) = (&domain.dir, &domain.config);
     let model = std::fs::canonicalize(&args.detector)?;
     let text = format!(
         "[detector]\nmodel = \"{}\"\nthreads = {threads}\n[policy]\nkind = \"largest\"\n[stats]\nprint = false\n[services]\niceoryx2-config = \"{}\"\n",
@@ -245,7 +231,7 @@ fn control_delays(args: &Args, seconds: u64, threads: usize) -> anyhow::Result<(
     let daemon = std::thread::spawn(move || {
         fovea_daemon::run_with(&cfg, sensor, Box::new(RecordingNotifier::default()), stop)
     });
-    let shm = Shm::new("bench_delay", &fovea_shm::ShmConfig::from_file(&iox))?;
+    let shm = Shm::new("bench_delay", &fovea_shm::ShmConfig::from_file(iox))?;
     let camera = CameraName::new("mock0")?;
     let start = Instant::now();
     let roi = loop {

@@ -22,6 +22,8 @@ use clap::Parser;
 use fovea_drivers::clock::monotonic_ns;
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, Topic};
 
+mod domain;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "fovea-bench-transport",
@@ -254,26 +256,8 @@ fn main() -> anyhow::Result<()> {
         bail!("--iterations must be at least 1");
     }
     let sizes = args.sizes.iter().map(|s| parse_size(s)).collect::<anyhow::Result<Vec<_>>>()?;
-    let dir = tempfile::tempdir()?;
-    let tag: String = dir
-        .path()
-        .file_name()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .chars()
-        .filter(char::is_ascii_alphanumeric)
-        .collect();
-    let prefix = format!("fb{tag}_");
-    let config = dir.path().join("iceoryx2.toml");
-    std::fs::create_dir_all(dir.path().join("iox2"))?;
-    std::fs::write(
-        &config,
-        format!(
-            "[global]\nroot-path = \"{}/iox2/\"\nprefix = \"{prefix}\"\n",
-            dir.path().display()
-        ),
-    )?;
-
+    let domain = domain::private_domain("fb")?;
+    let (dir, config) = (&domain.dir, &domain.config);
     println!(
         "fovea-bench-transport: {} frames per size and transport (+{} warm-up), one in flight; latencies in µs",
         args.iterations, args.warmup
@@ -286,7 +270,7 @@ fn main() -> anyhow::Result<()> {
     let mut failures = Vec::new();
     for size in sizes {
         eprintln!("measuring {} ...", human(size));
-        let iox = run_iceoryx2(&config, size, args.warmup, args.iterations);
+        let iox = run_iceoryx2(config, size, args.warmup, args.iterations);
         let uds = run_socket(dir.path(), size, args.warmup, args.iterations);
         match (iox, uds) {
             (Ok(mut a), Ok(mut b)) => {
@@ -311,14 +295,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     println!("ratio = Unix-socket latency / iceoryx2 latency (higher: shared memory is faster)");
-    // The iceoryx2 domain's files in /dev/shm.
-    if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with(&prefix) {
-                std::fs::remove_file(e.path()).ok();
-            }
-        }
-    }
+    drop(domain); // removes the domain's files in /dev/shm
     if !failures.is_empty() {
         bail!("{} sizes failed", failures.len());
     }
