@@ -73,6 +73,25 @@ fn budget_name(b: f64) -> String {
     if (inv - inv.round()).abs() < 1e-6 { format!("1/{}", inv.round()) } else { format!("{b:.3}") }
 }
 
+/// A Markdown table's header: the leading columns, then one right-aligned column per method.
+fn table_head(s: &mut String, leading: &[&str], methods: &[Method]) {
+    s.push('|');
+    for c in leading {
+        let _ = write!(s, " {c} |");
+    }
+    for m in methods {
+        let _ = write!(s, " {} |", m.name());
+    }
+    s.push_str("\n|");
+    for _ in leading {
+        s.push_str(" --- |");
+    }
+    for _ in methods {
+        s.push_str(" ---: |");
+    }
+    s.push('\n');
+}
+
 /// Markdown: per task, a table of methods × budgets (score, and target-in-ROI rate), then the
 /// paper-style tables.
 pub fn markdown(cells: &[Cell], budgets: &[f64], methods: &[Method], tasks: &[Task]) -> String {
@@ -90,15 +109,7 @@ pub fn markdown(cells: &[Cell], budgets: &[f64], methods: &[Method], tasks: &[Ta
         "### Tracking subjects at pixel budget {} (IoU ↑; like Table 3)\n",
         budget_name(mid)
     );
-    let _ = write!(s, "| subject |");
-    for m in methods {
-        let _ = write!(s, " {} |", m.name());
-    }
-    let _ = write!(s, "\n| --- |");
-    for _ in methods {
-        let _ = write!(s, " ---: |");
-    }
-    s.push('\n');
+    table_head(&mut s, &["subject"], methods);
     for t in tasks.iter().filter(|t| t.is_tracking()) {
         let _ = write!(s, "| {} |", t.name());
         for m in methods {
@@ -108,15 +119,7 @@ pub fn markdown(cells: &[Cell], budgets: &[f64], methods: &[Method], tasks: &[Ta
     }
     // Table 4 layout: task × budget, methods as columns.
     let _ = writeln!(s, "\n### Pixel-budget sensitivity (like Table 4)\n");
-    let _ = write!(s, "| task | budget |");
-    for m in methods {
-        let _ = write!(s, " {} |", m.name());
-    }
-    let _ = write!(s, "\n| --- | --- |");
-    for _ in methods {
-        let _ = write!(s, " ---: |");
-    }
-    s.push('\n');
+    table_head(&mut s, &["task", "budget"], methods);
     for t in tasks {
         for b in budgets {
             let _ = write!(s, "| {} ({}) | {} |", t.name(), metric(*t), budget_name(*b));
@@ -130,15 +133,7 @@ pub fn markdown(cells: &[Cell], budgets: &[f64], methods: &[Method], tasks: &[Ta
         s,
         "\n### Target-in-ROI rate (fraction of frames with the target wholly in full-resolution pixels)\n"
     );
-    let _ = write!(s, "| task | budget |");
-    for m in methods {
-        let _ = write!(s, " {} |", m.name());
-    }
-    let _ = write!(s, "\n| --- | --- |");
-    for _ in methods {
-        let _ = write!(s, " ---: |");
-    }
-    s.push('\n');
+    table_head(&mut s, &["task", "budget"], methods);
     for t in tasks {
         for b in budgets {
             let _ = write!(s, "| {} | {} |", t.name(), budget_name(*b));
