@@ -77,6 +77,23 @@ pub enum SensorError {
     /// Streaming was requested before [`Sensor::configure`](crate::Sensor::configure).
     #[error("the sensor is not configured")]
     NotConfigured,
+    /// A camera or file source (V4L2, replay) failed.
+    #[error("{driver}: {message}")]
+    Device {
+        /// Driver name.
+        driver: &'static str,
+        /// Classification.
+        kind: ErrorKind,
+        /// What failed, with the OS error where there is one.
+        message: String,
+    },
+}
+
+impl SensorError {
+    /// A [`SensorError::Device`].
+    pub fn device(driver: &'static str, kind: ErrorKind, message: impl Into<String>) -> Self {
+        SensorError::Device { driver, kind, message: message.into() }
+    }
 }
 
 impl SensorError {
@@ -87,6 +104,7 @@ impl SensorError {
             SensorError::Protocol(_) => ErrorKind::Protocol,
             SensorError::Sink(e) => e.kind(),
             SensorError::Invalid(_) | SensorError::NotConfigured => ErrorKind::Other,
+            SensorError::Device { kind, .. } => *kind,
         }
     }
 }

@@ -10,16 +10,21 @@
 //! - [`usb`]: protocol codec, [`UsbTransport`](usb::UsbTransport),
 //!   [`UsbSensor`](usb::UsbSensor), [`DeviceCore`](usb::DeviceCore),
 //!   [`MockUsbDevice`](usb::MockUsbDevice).
+//! - [`soft`]: [`SoftSensor`](soft::SoftSensor), software foveation (FFoV by downsampling, ROI
+//!   by cropping) over any [`FrameSource`](soft::FrameSource), with format conversion.
+//! - [`replay`]: [`ReplaySource`](replay::ReplaySource), image folders and Y4M files.
 //! - [`clock`]: CLOCK_MONOTONIC helpers.
 
 pub mod clock;
 pub mod error;
+pub mod replay;
 pub mod sensor;
+pub mod soft;
 pub mod usb;
 
 pub use error::{ErrorKind, SensorError, UsbError};
 pub use fovea_scene::PixelRect;
 pub use sensor::{
     FrameMeta, FrameSink, PixelFormat, RoiSchedule, RoiTarget, Sensor, SensorCounters, SensorInfo,
-    SinkError, StreamConfig, StreamKind, VecSink, flags,
+    SinkError, StreamConfig, StreamKind, VecSink, flags, validate_schedule,
 };

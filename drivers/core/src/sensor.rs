@@ -108,6 +108,10 @@ pub struct SensorInfo {
     pub formats: Vec<PixelFormat>,
     /// Most entries one [`RoiSchedule`] may carry.
     pub max_schedule_len: usize,
+    /// The FourCC the device delivers, where it differs from the output formats (a V4L2
+    /// camera's negotiated `YUYV`, `MJPG`, ...; `None` for fovea USB sensors, which send the
+    /// output format itself).
+    pub device_format: Option<[u8; 4]>,
 }
 
 /// Requested (or, as returned by [`Sensor::configure`], applied) stream configuration.
@@ -222,6 +226,49 @@ pub struct FrameMeta {
     pub flags: u32,
     /// The device's own sequence number, before reconnect remapping.
     pub driver_sequence: u64,
+}
+
+/// Checks a plan against the applied configuration and the sensor: id not 0, at most
+/// `info.max_schedule_len` targets, strictly increasing sequences, every rectangle of the
+/// configured ROI size and inside the sensor.
+///
+/// # Errors
+/// [`SensorError::Invalid`] naming the first problem.
+pub fn validate_schedule(
+    plan: &RoiSchedule,
+    cfg: &StreamConfig,
+    info: &SensorInfo,
+) -> Result<(), SensorError> {
+    if plan.plan_id == 0 {
+        return Err(SensorError::Invalid("plan id 0 is reserved".into()));
+    }
+    if plan.targets.len() > info.max_schedule_len {
+        return Err(SensorError::Invalid(format!(
+            "plan has {} targets; this sensor takes at most {}",
+            plan.targets.len(),
+            info.max_schedule_len
+        )));
+    }
+    let mut prev: Option<u64> = None;
+    for t in &plan.targets {
+        if prev.is_some_and(|p| t.sequence <= p) {
+            return Err(SensorError::Invalid("plan targets must be strictly increasing".into()));
+        }
+        prev = Some(t.sequence);
+        if (t.rect.width, t.rect.height) != (cfg.roi_width, cfg.roi_height) {
+            return Err(SensorError::Invalid(format!(
+                "plan rectangle {}x{} differs from the configured ROI {}x{}",
+                t.rect.width, t.rect.height, cfg.roi_width, cfg.roi_height
+            )));
+        }
+        if !t.rect.fits_in(info.width, info.height) {
+            return Err(SensorError::Invalid(format!(
+                "plan rectangle {:?} leaves the sensor",
+                t.rect
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Why a sink could not provide a buffer.

@@ -94,6 +94,7 @@ impl<T: UsbTransport> UsbSensor<T> {
                 max_fps: 0.0,
                 formats: Vec::new(),
                 max_schedule_len: 0,
+                device_format: None,
             },
             device_info: DeviceInfo {
                 sensor_width: 0,
@@ -163,6 +164,7 @@ impl<T: UsbTransport> UsbSensor<T> {
             max_fps: f64::from(d.max_fps_milli) / 1000.0,
             formats: d.format_list(),
             max_schedule_len: usize::from(d.max_plan_entries).min(PlanMessage::MAX_ENTRIES),
+            device_format: None,
         };
         self.device_info = d;
         Ok(())
@@ -268,38 +270,7 @@ impl<T: UsbTransport> UsbSensor<T> {
 
     fn validate_schedule(&self, plan: &RoiSchedule) -> Result<(), SensorError> {
         let cfg = self.config.ok_or(SensorError::NotConfigured)?;
-        if plan.plan_id == 0 {
-            return Err(SensorError::Invalid("plan id 0 is reserved".into()));
-        }
-        if plan.targets.len() > self.info.max_schedule_len {
-            return Err(SensorError::Invalid(format!(
-                "plan has {} targets; this sensor takes at most {}",
-                plan.targets.len(),
-                self.info.max_schedule_len
-            )));
-        }
-        let mut prev: Option<u64> = None;
-        for t in &plan.targets {
-            if prev.is_some_and(|p| t.sequence <= p) {
-                return Err(SensorError::Invalid(
-                    "plan targets must be strictly increasing".into(),
-                ));
-            }
-            prev = Some(t.sequence);
-            if (t.rect.width, t.rect.height) != (cfg.roi_width, cfg.roi_height) {
-                return Err(SensorError::Invalid(format!(
-                    "plan rectangle {}x{} differs from the configured ROI {}x{}",
-                    t.rect.width, t.rect.height, cfg.roi_width, cfg.roi_height
-                )));
-            }
-            if !t.rect.fits_in(self.info.width, self.info.height) {
-                return Err(SensorError::Invalid(format!(
-                    "plan rectangle {:?} leaves the sensor",
-                    t.rect
-                )));
-            }
-        }
-        Ok(())
+        crate::sensor::validate_schedule(plan, &cfg, &self.info)
     }
 
     fn check_against_config(&self, h: &FrameHeader) -> Result<(), ProtocolError> {

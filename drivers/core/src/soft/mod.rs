@@ -1,0 +1,405 @@
+//! Software foveation: a [`Sensor`] made from any source of full-resolution frames.
+//!
+//! An ordinary camera (V4L2) or a recording (replay) delivers whole frames. [`SoftSensor`]
+//! turns each one into the two streams a foveated sensor produces: the FFoV, downsampled with
+//! a box filter (the average over each output pixel's footprint, like sensor binning) by the
+//! SIMD resizer `fast_image_resize`, and the ROI, cropped at full resolution from the window
+//! the schedule names for that frame's sequence. Both are written straight into the caller's
+//! [`FrameSink`] (in the daemon: loaned shared-memory samples). The one host copy is the
+//! conversion of the source frame into the driver's reused [`FrameStore`] (YUYV/MJPEG/BGR →
+//! RGB, or the plain copy of an RGB frame out of the kernel's buffer).
+
+mod convert;
+mod schedule;
+
+pub use convert::{Chroma, ConvertError, FrameStore, SourceFormat};
+pub use schedule::RoiScheduler;
+
+use fast_image_resize as fir;
+use fovea_scene::PixelRect;
+
+use crate::error::{ErrorKind, SensorError};
+use crate::sensor::{
+    FrameMeta, FrameSink, PixelFormat, RoiSchedule, Sensor, SensorCounters, SensorInfo,
+    StreamConfig, StreamKind, flags, validate_schedule,
+};
+
+/// What a frame source is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceInfo {
+    /// Driver name (`"v4l2"`, `"replay"`).
+    pub driver: &'static str,
+    /// Device card name or file path.
+    pub model: String,
+    /// Bus info or serial, if any.
+    pub serial: String,
+    /// Frame width.
+    pub width: u32,
+    /// Frame height.
+    pub height: u32,
+    /// Frame rate.
+    pub fps: f64,
+    /// The format the source delivers (the negotiated one, for a camera).
+    pub format: SourceFormat,
+}
+
+/// One captured frame's identity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Captured {
+    /// The source's own sequence number (V4L2 `sequence`, frame index of a file).
+    pub sequence: u64,
+    /// Capture time, CLOCK_MONOTONIC ns.
+    pub timestamp_ns: u64,
+}
+
+/// A source of full-resolution frames: a V4L2 device, a recording.
+pub trait FrameSource {
+    /// What the source is.
+    fn info(&self) -> &SourceInfo;
+    /// Starts delivering frames.
+    ///
+    /// # Errors
+    /// [`SensorError`] when the device refuses.
+    fn start(&mut self) -> Result<(), SensorError>;
+    /// Stops delivering frames.
+    ///
+    /// # Errors
+    /// [`SensorError`] when the device refuses.
+    fn stop(&mut self) -> Result<(), SensorError>;
+    /// Waits for the next frame and converts it into `store`.
+    ///
+    /// # Errors
+    /// Kind `Timeout` when none came, `Protocol` for a damaged frame (skipped),
+    /// `Disconnected` when the device is gone.
+    fn capture(&mut self, store: &mut FrameStore) -> Result<Captured, SensorError>;
+    /// Re-opens the device after a disconnect and resumes streaming.
+    ///
+    /// # Errors
+    /// Kind `Disconnected` while the device is absent.
+    fn reconnect(&mut self) -> Result<(), SensorError>;
+}
+
+/// A [`Sensor`] over a [`FrameSource`], foveating in software.
+pub struct SoftSensor<S: FrameSource> {
+    source: S,
+    info: SensorInfo,
+    config: Option<StreamConfig>,
+    store: FrameStore,
+    resizer: fir::Resizer,
+    scheduler: RoiScheduler,
+    counters: SensorCounters,
+    sequence_offset: u64,
+    last_device_sequence: Option<u64>,
+    last_sequence: Option<u64>,
+    /// The ROI still to be written for the frame in the store: (host sequence, timestamp,
+    /// device sequence).
+    roi_pending: Option<(u64, u64, u64)>,
+    reconnected: bool,
+}
+
+impl<S: FrameSource> std::fmt::Debug for SoftSensor<S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SoftSensor")
+            .field("info", &self.info)
+            .field("config", &self.config)
+            .field("counters", &self.counters)
+            .finish_non_exhaustive()
+    }
+}
+
+fn sink_err(e: fir::ResizeError) -> SensorError {
+    SensorError::Invalid(format!("resizing: {e}"))
+}
+
+impl<S: FrameSource> SoftSensor<S> {
+    /// Wraps `source`.
+    pub fn new(source: S) -> Self {
+        let si = source.info().clone();
+        let info = SensorInfo {
+            driver: si.driver,
+            model: si.model,
+            serial: si.serial,
+            width: si.width,
+            height: si.height,
+            max_fps: si.fps,
+            formats: vec![PixelFormat::Rgb24, PixelFormat::Grey8],
+            max_schedule_len: 256,
+            device_format: Some(si.format.fourcc()),
+        };
+        Self {
+            source,
+            info,
+            config: None,
+            store: FrameStore::new(PixelFormat::Rgb24),
+            resizer: fir::Resizer::new(),
+            scheduler: RoiScheduler::default(),
+            counters: SensorCounters::default(),
+            sequence_offset: 0,
+            last_device_sequence: None,
+            last_sequence: None,
+            roi_pending: None,
+            reconnected: false,
+        }
+    }
+
+    /// The wrapped source.
+    pub fn source(&self) -> &S {
+        &self.source
+    }
+
+    /// The wrapped source, mutable.
+    pub fn source_mut(&mut self) -> &mut S {
+        &mut self.source
+    }
+
+    /// Plan entries that arrived after their frame (cumulative).
+    pub fn late_entries(&self) -> u64 {
+        self.scheduler.late_entries()
+    }
+
+    fn pixel_type(format: PixelFormat) -> fir::PixelType {
+        match format {
+            PixelFormat::Rgb24 => fir::PixelType::U8x3,
+            PixelFormat::Grey8 => fir::PixelType::U8,
+        }
+    }
+
+    /// Writes `window` of the stored frame, scaled to `out_w × out_h`, into `sink`.
+    fn write_window(
+        &mut self,
+        stream: StreamKind,
+        window: PixelRect,
+        (out_w, out_h): (u32, u32),
+        sink: &mut dyn FrameSink,
+    ) -> Result<(), SensorError> {
+        let format = self.store.format();
+        let bpp = format.bytes_per_pixel() as usize;
+        let len = out_w as usize * out_h as usize * bpp;
+        let buf = sink.frame_buffer(stream, len)?;
+        let (sw, sh) = (self.store.width(), self.store.height());
+        let src = self.store.data();
+        if (window.width, window.height) == (out_w, out_h) {
+            // A crop at full resolution: row copies, straight into the sink.
+            let row = out_w as usize * bpp;
+            for (y, dst) in buf.chunks_exact_mut(row).enumerate() {
+                let start = ((window.y as usize + y) * sw as usize + window.x as usize) * bpp;
+                dst.copy_from_slice(&src[start..start + row]);
+            }
+            return Ok(());
+        }
+        let pt = Self::pixel_type(format);
+        let src_image = fir::images::ImageRef::new(sw, sh, src, pt)
+            .map_err(|e| SensorError::Invalid(format!("frame store: {e}")))?;
+        let mut dst_image = fir::images::Image::from_slice_u8(out_w, out_h, buf, pt)
+            .map_err(|e| SensorError::Invalid(format!("sink buffer: {e}")))?;
+        let options = fir::ResizeOptions::new()
+            .resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Box))
+            .crop(
+                f64::from(window.x),
+                f64::from(window.y),
+                f64::from(window.width),
+                f64::from(window.height),
+            );
+        self.resizer.resize(&src_image, &mut dst_image, &options).map_err(sink_err)
+    }
+
+    fn meta(
+        &self,
+        cfg: &StreamConfig,
+        stream: StreamKind,
+        (sequence, timestamp_ns, driver_sequence): (u64, u64, u64),
+        window: PixelRect,
+        plan: (u64, u64),
+        frame_flags: u32,
+    ) -> FrameMeta {
+        let (width, height) = cfg.output_size(stream);
+        FrameMeta {
+            stream,
+            sequence,
+            timestamp_ns,
+            window,
+            width,
+            height,
+            stride: width * cfg.format.bytes_per_pixel(),
+            format: cfg.format,
+            plan_id: plan.0,
+            plan_source_sequence: plan.1,
+            flags: frame_flags,
+            driver_sequence,
+        }
+    }
+
+    fn write_roi(
+        &mut self,
+        cfg: &StreamConfig,
+        frame: (u64, u64, u64),
+        sink: &mut dyn FrameSink,
+    ) -> Result<FrameMeta, SensorError> {
+        let applied = self.scheduler.take(frame.0);
+        let out = cfg.output_size(StreamKind::Roi);
+        self.write_window(StreamKind::Roi, applied.rect, out, sink)?;
+        self.counters.frames += 1;
+        let f = applied.flags | flags::CROP_SOFTWARE | self.take_reconnected(cfg, StreamKind::Roi);
+        Ok(self.meta(
+            cfg,
+            StreamKind::Roi,
+            frame,
+            applied.rect,
+            (applied.plan_id, applied.source),
+            f,
+        ))
+    }
+
+    fn take_reconnected(&mut self, cfg: &StreamConfig, stream: StreamKind) -> u32 {
+        let first_of_frame = stream == StreamKind::Ffov || !cfg.enabled(StreamKind::Ffov);
+        if first_of_frame && std::mem::take(&mut self.reconnected) { flags::RECONNECTED } else { 0 }
+    }
+
+    /// Host sequence of a device sequence, counting gaps as drops.
+    fn host_sequence(&mut self, device: u64) -> u64 {
+        if let (Some(last), Some(last_dev)) = (self.last_sequence, self.last_device_sequence)
+            && device <= last_dev
+        {
+            // The device restarted its count (reconnect, stream restart): continue after
+            // the last published sequence, never repeat it.
+            self.sequence_offset = (last + 1).saturating_sub(device);
+        }
+        let seq = device + self.sequence_offset;
+        if let Some(last) = self.last_sequence {
+            self.counters.dropped += seq.saturating_sub(last).saturating_sub(1);
+        }
+        self.last_device_sequence = Some(device);
+        self.last_sequence = Some(seq);
+        seq
+    }
+}
+
+impl<S: FrameSource> Sensor for SoftSensor<S> {
+    fn info(&self) -> &SensorInfo {
+        &self.info
+    }
+
+    fn configure(&mut self, wanted: &StreamConfig) -> Result<StreamConfig, SensorError> {
+        let (w, h) = (self.info.width, self.info.height);
+        if wanted.ffov_width > w || wanted.ffov_height > h {
+            return Err(SensorError::Invalid(format!(
+                "FFoV {}x{} is larger than the {w}x{h} frame",
+                wanted.ffov_width, wanted.ffov_height
+            )));
+        }
+        if wanted.enabled(StreamKind::Roi)
+            && (wanted.roi_width > w
+                || wanted.roi_height > h
+                || wanted.roi_width == 0
+                || wanted.roi_height == 0)
+        {
+            return Err(SensorError::Invalid(format!(
+                "ROI {}x{} does not fit the {w}x{h} frame",
+                wanted.roi_width, wanted.roi_height
+            )));
+        }
+        let mut applied = *wanted;
+        // The source sets the frame rate (a camera's negotiated interval, a file's rate).
+        applied.fps = self.info.max_fps;
+        self.store.set_format(wanted.format);
+        self.scheduler.reset(PixelRect::centred_at(
+            f64::from(w) / 2.0,
+            f64::from(h) / 2.0,
+            wanted.roi_width,
+            wanted.roi_height,
+            w,
+            h,
+        ));
+        self.config = Some(applied);
+        Ok(applied)
+    }
+
+    fn start(&mut self) -> Result<(), SensorError> {
+        if self.config.is_none() {
+            return Err(SensorError::NotConfigured);
+        }
+        self.source.start()
+    }
+
+    fn stop(&mut self) -> Result<(), SensorError> {
+        self.roi_pending = None;
+        self.source.stop()
+    }
+
+    fn schedule(&mut self, plan: &RoiSchedule) -> Result<(), SensorError> {
+        let cfg = self.config.ok_or(SensorError::NotConfigured)?;
+        validate_schedule(plan, &cfg, &self.info)?;
+        // The ROI of the frame in the store is still open unless already written.
+        let first_open = match (self.roi_pending, self.last_sequence) {
+            (Some((seq, _, _)), _) => seq,
+            (None, Some(last)) => last + 1,
+            (None, None) => 0,
+        };
+        self.scheduler.apply(plan, first_open);
+        self.counters.schedules += 1;
+        Ok(())
+    }
+
+    fn read_frame(&mut self, sink: &mut dyn FrameSink) -> Result<FrameMeta, SensorError> {
+        let cfg = self.config.ok_or(SensorError::NotConfigured)?;
+        if let Some(frame) = self.roi_pending.take() {
+            return self.write_roi(&cfg, frame, sink);
+        }
+        loop {
+            let captured = match self.source.capture(&mut self.store) {
+                Ok(c) => c,
+                Err(e) => {
+                    match e.kind() {
+                        ErrorKind::Timeout => self.counters.timeouts += 1,
+                        ErrorKind::Protocol => self.counters.corrupt += 1,
+                        _ => {}
+                    }
+                    return Err(e);
+                }
+            };
+            if (self.store.width(), self.store.height()) != (self.info.width, self.info.height) {
+                self.counters.corrupt += 1;
+                return Err(SensorError::device(
+                    self.info.driver,
+                    ErrorKind::Protocol,
+                    format!(
+                        "frame is {}x{}, the stream is {}x{}",
+                        self.store.width(),
+                        self.store.height(),
+                        self.info.width,
+                        self.info.height
+                    ),
+                ));
+            }
+            let seq = self.host_sequence(captured.sequence);
+            let frame = (seq, captured.timestamp_ns, captured.sequence);
+            let roi = cfg.roi_in(seq);
+            if cfg.enabled(StreamKind::Ffov) {
+                let full = PixelRect::new(0, 0, self.info.width, self.info.height);
+                self.write_window(StreamKind::Ffov, full, cfg.output_size(StreamKind::Ffov), sink)?;
+                self.counters.frames += 1;
+                if roi {
+                    self.roi_pending = Some(frame);
+                }
+                let f = self.take_reconnected(&cfg, StreamKind::Ffov);
+                return Ok(self.meta(&cfg, StreamKind::Ffov, frame, full, (0, 0), f));
+            }
+            if roi {
+                return self.write_roi(&cfg, frame, sink);
+            }
+            // Neither stream reads this frame (ROI-only with a period): take the next one.
+        }
+    }
+
+    fn reconnect(&mut self) -> Result<(), SensorError> {
+        self.roi_pending = None;
+        self.source.reconnect()?;
+        self.counters.reconnects += 1;
+        self.reconnected = true;
+        Ok(())
+    }
+
+    fn counters(&self) -> SensorCounters {
+        self.counters
+    }
+}
