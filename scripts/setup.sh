@@ -7,10 +7,13 @@ command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust firs
 
 need=()
 command -v cc >/dev/null || need+=(gcc libc6-dev)           # iceoryx2's and libusb's C parts
+# The v4l crate's bindings are made by bindgen at build time, which loads libclang.
+compgen -G '/usr/lib/llvm-*/lib/libclang.so*' >/dev/null || compgen -G '/usr/lib/x86_64-linux-gnu/libclang*.so*' >/dev/null || need+=(libclang-dev)
 if [[ "${1:-}" == "test" ]]; then
   command -v systemd-analyze >/dev/null || need+=(systemd)   # systemd-analyze/-sysusers/-tmpfiles
   command -v python3 >/dev/null || need+=(python3)
   python3 -c 'import venv, ensurepip' 2>/dev/null || need+=(python3-venv)  # Python client test
+  command -v ffmpeg >/dev/null || need+=(ffmpeg)             # converts the PETS09 footage (replay test)
 fi
 
 if ((${#need[@]})); then

@@ -77,6 +77,10 @@ struct DaemonReport {
     state: &'static str,
     last_sequence: u64,
     fps: [f32; 2],
+    /// Driver in use (`mock`, `usb`, `v4l2`, `replay`; empty: unknown).
+    driver: String,
+    /// FourCC the device delivers (`None`: the streams' own format).
+    device_format: Option<String>,
     dropped: u64,
     corrupt: u64,
     timeouts: u64,
@@ -164,6 +168,8 @@ pub fn run(
                 ],
                 daemon: daemon.map(|s| DaemonReport {
                     state: state_name(s.state),
+                    driver: s.driver_name(),
+                    device_format: s.device_format_name(),
                     last_sequence: s.last_sequence,
                     fps: s.fps,
                     dropped: s.dropped,
@@ -217,8 +223,10 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
     }
     match &r.daemon {
         Some(d) => println!(
-            "  daemon: {} seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+            "  daemon: {} | driver {} format {} | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
             d.state,
+            if d.driver.is_empty() { "?" } else { &d.driver },
+            d.device_format.as_deref().unwrap_or("as streamed"),
             d.last_sequence,
             d.dropped,
             d.corrupt,

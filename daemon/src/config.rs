@@ -81,6 +81,40 @@ struct RawSensor {
     mock: RawMock,
     #[serde(default)]
     usb: RawUsb,
+    #[serde(default)]
+    v4l2: RawV4l2,
+    #[serde(default)]
+    replay: RawReplay,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawV4l2 {
+    device: PathBuf,
+    format: String,
+    buffers: u32,
+}
+
+impl Default for RawV4l2 {
+    fn default() -> Self {
+        Self { device: "/dev/video0".into(), format: "auto".into(), buffers: 4 }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+struct RawReplay {
+    path: Option<PathBuf>,
+    pacing: String,
+    fps: Option<f64>,
+    #[serde(rename = "loop")]
+    looping: bool,
+}
+
+impl Default for RawReplay {
+    fn default() -> Self {
+        Self { path: None, pacing: "realtime".into(), fps: None, looping: false }
+    }
 }
 
 impl Default for RawSensor {
@@ -95,6 +129,8 @@ impl Default for RawSensor {
             control_timeout_ms: 500,
             mock: RawMock::default(),
             usb: RawUsb::default(),
+            v4l2: RawV4l2::default(),
+            replay: RawReplay::default(),
         }
     }
 }
@@ -323,6 +359,28 @@ pub enum DriverConfig {
         pid: u16,
         /// Serial number to pick one of several.
         serial: Option<String>,
+    },
+    /// A V4L2 capture device (webcam, grabber), foveated in software.
+    V4l2 {
+        /// Device node or `/dev/v4l/by-id/...` link.
+        device: PathBuf,
+        /// Frame size to ask for.
+        size: (u32, u32),
+        /// Device format (`None`: auto).
+        format: Option<fovea_drivers::soft::SourceFormat>,
+        /// mmap buffers.
+        buffers: u32,
+    },
+    /// Recorded footage (image folder or Y4M file), foveated in software.
+    Replay {
+        /// Footage path (absolute, or resolved against the config file's folder).
+        path: PathBuf,
+        /// Pacing.
+        pacing: fovea_drivers::replay::ReplayPacing,
+        /// Frame rate override.
+        fps: Option<f64>,
+        /// Start again after the last frame.
+        looping: bool,
     },
 }
 
@@ -622,6 +680,8 @@ impl DaemonConfig {
         let driver = match &self.driver {
             DriverConfig::Mock { .. } => "mock".to_owned(),
             DriverConfig::Usb { vid, pid, .. } => format!("usb {vid:04x}:{pid:04x}"),
+            DriverConfig::V4l2 { device, .. } => format!("v4l2 {}", device.display()),
+            DriverConfig::Replay { path, .. } => format!("replay {}", path.display()),
         };
         let size = match self.sensor_size {
             Some((w, h)) => format!("{w}x{h}"),
@@ -759,16 +819,67 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
             DriverConfig::Mock { scene, pacing }
         }
         "usb" => DriverConfig::Usb { vid, pid, serial: s.usb.serial.clone() },
+        "v4l2" => {
+            let format = match s.v4l2.format.as_str() {
+                "auto" => None,
+                name => Some(fovea_drivers::soft::SourceFormat::from_name(name).filter(|f| f.bytes_per_pixel().is_some() || *f == fovea_drivers::soft::SourceFormat::Mjpeg).ok_or_else(|| {
+                    ConfigError::key(
+                        file,
+                        "sensor.v4l2.format",
+                        format!("unknown format {name:?}; use auto, yuyv, mjpeg, rgb24, bgr24 or grey"),
+                    )
+                })?),
+            };
+            if !(2..=32).contains(&s.v4l2.buffers) {
+                return Err(ConfigError::key(
+                    file,
+                    "sensor.v4l2.buffers",
+                    format!("must be 2..=32, got {}", s.v4l2.buffers),
+                ));
+            }
+            DriverConfig::V4l2 {
+                device: s.v4l2.device.clone(),
+                size: sensor_size.unwrap_or((640, 480)),
+                format,
+                buffers: s.v4l2.buffers,
+            }
+        }
+        "replay" => {
+            let path = s.replay.path.as_ref().map(|p| base.join(p)).ok_or_else(|| {
+                ConfigError::key(
+                    file,
+                    "sensor.replay.path",
+                    "missing (driver = \"replay\" needs footage: an image folder or a .y4m file)",
+                )
+            })?;
+            let pacing = match s.replay.pacing.as_str() {
+                "realtime" => fovea_drivers::replay::ReplayPacing::Realtime,
+                "lock-step" => fovea_drivers::replay::ReplayPacing::LockStep,
+                other => {
+                    return Err(ConfigError::key(
+                        file,
+                        "sensor.replay.pacing",
+                        format!("unknown pacing {other:?}; use realtime or lock-step"),
+                    ));
+                }
+            };
+            if let Some(fps) = s.replay.fps {
+                in_range(file, "sensor.replay.fps", fps, 0.0, 1000.0)?;
+            }
+            DriverConfig::Replay { path, pacing, fps: s.replay.fps, looping: s.replay.looping }
+        }
         other => {
             return Err(ConfigError::key(
                 file,
                 "sensor.driver",
-                format!("unknown driver {other:?}; use mock or usb"),
+                format!("unknown driver {other:?}; use mock, usb, v4l2 or replay"),
             ));
         }
     };
     let sensor_size = match driver {
         DriverConfig::Mock { ref scene, .. } => Some((scene.sensor_width, scene.sensor_height)),
+        // The device or the footage decides; the streams are resolved against what it reports.
+        DriverConfig::V4l2 { .. } | DriverConfig::Replay { .. } => None,
         DriverConfig::Usb { .. } => sensor_size,
     };
 
@@ -1200,6 +1311,17 @@ mod tests {
             ("[sensor]\nwidth = 20000\nheight = 10\n", "sensor.width", "1..=16384"),
             ("[sensor]\nwidth = 200\n", "sensor.height", "missing"),
             ("[sensor]\ndriver = \"v4l\"\n", "sensor.driver", "unknown driver"),
+            ("[sensor]\ndriver = \"replay\"\n", "sensor.replay.path", "missing"),
+            (
+                "[sensor]\ndriver = \"v4l2\"\n[sensor.v4l2]\nformat = \"nv12\"\n",
+                "sensor.v4l2.format",
+                "unknown format",
+            ),
+            (
+                "[sensor.replay]\npacing = \"fast\"\npath = \"x\"\n[sensor]\ndriver = \"replay\"\n",
+                "sensor.replay.pacing",
+                "unknown pacing",
+            ),
             ("[sensor]\npixel-format = \"nv12\"\n", "sensor.pixel-format", "unknown format"),
             ("[sensor.mock]\npacing = \"slow\"\n", "sensor.mock.pacing", "unknown pacing"),
             ("[sensor.mock]\nplayers = 99\n", "sensor.mock", "objects requested"),

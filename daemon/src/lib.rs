@@ -26,6 +26,8 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use fovea_drivers::clock::monotonic_ns;
+use fovea_drivers::replay::{ReplaySettings, ReplaySource};
+use fovea_drivers::soft::SoftSensor;
 use fovea_drivers::usb::{DeviceSettings, MockUsbDevice, UsbSensor, UsbSensorOptions};
 use fovea_drivers::{Sensor, SensorError};
 use fovea_shm::{Qos, Shm, ShmConfig, ShmError};
@@ -100,6 +102,36 @@ pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonE
             Ok(Box::new(sensor))
         }
         DriverConfig::Usb { vid, pid, serial } => open_usb(*vid, *pid, serial.clone(), options),
+        DriverConfig::V4l2 { device, size, format, buffers } => {
+            let settings = fovea_driver_v4l2::V4l2Settings {
+                device: device.clone(),
+                width: size.0,
+                height: size.1,
+                fps: cfg.streams.fps,
+                format: *format,
+                output: cfg.streams.format,
+                buffers: *buffers,
+                timeout: cfg.frame_timeout,
+            };
+            let driver = format!("v4l2 {}", device.display());
+            let source = fovea_driver_v4l2::V4l2Source::open(settings)
+                .map_err(|source| DaemonError::Sensor { driver, source })?;
+            Ok(Box::new(SoftSensor::new(source)))
+        }
+        DriverConfig::Replay { path, pacing, fps, looping } => {
+            let settings = ReplaySettings {
+                path: path.clone(),
+                // An image folder has no rate of its own: [sensor] fps gives it.
+                fps: fps.or_else(|| path.is_dir().then_some(cfg.streams.fps)),
+                pacing: *pacing,
+                looping: *looping,
+            };
+            let source = ReplaySource::open(settings).map_err(|source| DaemonError::Sensor {
+                driver: format!("replay {}", path.display()),
+                source,
+            })?;
+            Ok(Box::new(SoftSensor::new(source)))
+        }
     }
 }
 
@@ -179,8 +211,10 @@ pub fn run_with(
         tracing::warn!(?wanted, applied = ?streams, "the sensor applied a different stream configuration");
     }
     tracing::info!(
+        driver = info.driver,
         model = %info.model,
         serial = %info.serial,
+        device_format = %info.device_format.map_or_else(|| streams.format.name().to_owned(), |f| String::from_utf8_lossy(&f).trim_end().to_owned()),
         sensor = %format!("{}x{}", info.width, info.height),
         ffov = %format!("{}x{}", streams.ffov_width, streams.ffov_height),
         roi = %format!("{}x{} -> {}x{}", streams.roi_width, streams.roi_height, streams.roi_output_width, streams.roi_output_height),
@@ -219,6 +253,15 @@ pub fn run_with(
 
     let shared = Arc::new(Shared::new());
     shared.set_running(Stage::Inference, detector.is_some());
+    // The mock is the USB host code over an in-process device: name it as configured.
+    let driver_name = match config.driver {
+        DriverConfig::Mock { .. } => "mock",
+        _ => info.driver,
+    };
+    let _ = shared.identity.set((
+        fovea_shm::wire::Stats::driver_field(driver_name),
+        info.device_format.unwrap_or([0; 4]),
+    ));
     let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
     let (det_tx, det_rx) = crossbeam_channel::bounded(8);
     let capture = CaptureStage {

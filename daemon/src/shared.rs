@@ -101,6 +101,8 @@ pub struct Shared {
     pub first_frame: AtomicBool,
     /// FFoV frames the detector processed.
     pub detected_frames: AtomicU64,
+    /// Driver name and device FourCC for the stats (set once the sensor is open).
+    pub identity: std::sync::OnceLock<([u8; 8], [u8; 4])>,
     /// Stages that run (the inference stage only with a detector).
     running: [AtomicBool; 3],
     heartbeats: [AtomicU64; 3],
@@ -131,6 +133,7 @@ impl Shared {
             state: AtomicU32::new(fovea_shm::wire::daemon_state::STARTING),
             first_frame: AtomicBool::new(false),
             detected_frames: AtomicU64::new(0),
+            identity: std::sync::OnceLock::new(),
             running: [AtomicBool::new(true), AtomicBool::new(true), AtomicBool::new(false)],
             heartbeats: [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)],
             latency: Mutex::new(LatencyWindow::new()),

@@ -67,7 +67,10 @@ pub fn make_stats(
         inference_p50_ns: inference.0,
         inference_p99_ns: inference.1,
         detected_frames: shared.detected_frames.load(Ordering::Relaxed),
-        reserved: [0; 3],
+        driver: shared.identity.get().map_or([0; 8], |i| i.0),
+        device_format: shared.identity.get().map_or([0; 4], |i| i.1),
+        reserved0: 0,
+        reserved: [0; 1],
     };
     rates.last_ns = now_ns;
     rates.last_frames = frames;
@@ -88,8 +91,10 @@ pub fn state_name(code: u32) -> &'static str {
 /// The one-line status (`STATUS=` and the live stats log line).
 pub fn status_line(camera: &str, s: &Stats, hung: &[Stage]) -> String {
     let mut line = format!(
-        "{camera}: {} | ffov {:.1} fps, roi {:.1} fps | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+        "{camera}: {} | {}{} | ffov {:.1} fps, roi {:.1} fps | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
         state_name(s.state),
+        s.driver_name(),
+        s.device_format_name().map(|f| format!(" {f}")).unwrap_or_default(),
         s.fps[0],
         s.fps[1],
         s.last_sequence,

@@ -400,8 +400,37 @@ pub struct Stats {
     pub inference_p99_ns: u64,
     /// FFoV frames the detector processed since start.
     pub detected_frames: u64,
+    /// Driver in use, ASCII, NUL-padded (`mock`, `usb`, `v4l2`, `replay`; zeros: unknown).
+    pub driver: [u8; 8],
+    /// FourCC the device delivers (`YUYV`, `MJPG`, ...); zeros: the frames' own pixel format.
+    pub device_format: [u8; 4],
     /// Zero.
-    pub reserved: [u64; 3],
+    pub reserved0: u32,
+    /// Zero.
+    pub reserved: [u64; 1],
+}
+
+impl Stats {
+    /// Packs a driver name into [`Stats::driver`] (longer names are cut at 8 bytes).
+    pub fn driver_field(name: &str) -> [u8; 8] {
+        let mut out = [0u8; 8];
+        for (o, b) in out.iter_mut().zip(name.bytes()) {
+            *o = b;
+        }
+        out
+    }
+
+    /// [`Stats::driver`] as text (empty when unknown).
+    pub fn driver_name(&self) -> String {
+        let end = self.driver.iter().position(|&b| b == 0).unwrap_or(self.driver.len());
+        String::from_utf8_lossy(&self.driver[..end]).into_owned()
+    }
+
+    /// [`Stats::device_format`] as text (`None` when zero).
+    pub fn device_format_name(&self) -> Option<String> {
+        (self.device_format != [0; 4])
+            .then(|| String::from_utf8_lossy(&self.device_format).trim_end().to_owned())
+    }
 }
 
 // Layout freeze: these fail to compile if a field moves. docs/wire-format.md lists the same.
@@ -458,7 +487,9 @@ const _: () = {
     assert!(offset_of!(Stats, inference_p50_ns) == 120);
     assert!(offset_of!(Stats, inference_p99_ns) == 128);
     assert!(offset_of!(Stats, detected_frames) == 136);
-    assert!(offset_of!(Stats, reserved) == 144);
+    assert!(offset_of!(Stats, driver) == 144);
+    assert!(offset_of!(Stats, device_format) == 152);
+    assert!(offset_of!(Stats, reserved) == 160);
     assert!(size_of::<WireDetection>() == 32 && align_of::<WireDetection>() == 4);
     assert!(offset_of!(WireDetection, score) == 16);
     assert!(offset_of!(WireDetection, class) == 20);

@@ -1,0 +1,331 @@
+//! [`V4l2Source`]: a V4L2 capture device (webcam, HDMI grabber, `vivid`) as a fovea
+//! [`FrameSource`], through the `v4l` crate.
+//!
+//! Open by path (`/dev/video0`) or stable name (`/dev/v4l/by-id/...`, a symlink); negotiate the
+//! pixel format (YUYV, MJPEG, RGB24, BGR24, GREY: the configured one, or the first the device
+//! offers in [`SourceFormat::preference`] order) and the frame size and rate, and report what
+//! the device actually chose; stream with mmap buffers; carry the driver's sequence number and
+//! CLOCK_MONOTONIC timestamp of each buffer. Wrapped in a
+//! [`SoftSensor`](fovea_drivers::soft::SoftSensor), each frame becomes the FFoV (downsampled by
+//! the SIMD resizer) and the ROI (cropped at full resolution), written into shared memory.
+//!
+//! The selection API ([`selection`]) is probed at open: [`V4l2Source::crop_bounds`] tells
+//! whether the device can crop in hardware. The ROI is always cropped in software
+//! (`CROP_SOFTWARE` in each header): one V4L2 capture stream must also give the full field of
+//! view, and a hardware crop would remove it from the frame.
+
+pub mod selection;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use fovea_drivers::soft::{Captured, FrameSource, FrameStore, SourceFormat, SourceInfo};
+use fovea_drivers::{ErrorKind, PixelFormat, SensorError};
+use v4l::buffer::Type;
+use v4l::io::mmap::Stream;
+use v4l::io::traits::CaptureStream as _;
+use v4l::video::Capture as _;
+
+const DRIVER: &str = "v4l2";
+/// `V4L2_BUF_FLAG_ERROR`: the driver says the buffer's data may be damaged.
+const BUF_FLAG_ERROR: u32 = 0x0040;
+
+/// What to open and ask for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct V4l2Settings {
+    /// Device node or a symlink to one.
+    pub device: PathBuf,
+    /// Frame size to ask for (the device may choose another; the chosen one is reported).
+    pub width: u32,
+    /// Frame height to ask for.
+    pub height: u32,
+    /// Frame rate to ask for.
+    pub fps: f64,
+    /// Device format; `None` = the first supported one in preference order.
+    pub format: Option<SourceFormat>,
+    /// Output format of the streams (decides the `auto` preference).
+    pub output: PixelFormat,
+    /// mmap buffers.
+    pub buffers: u32,
+    /// How long a capture waits for a frame.
+    pub timeout: Duration,
+}
+
+/// Classifies an OS error of a V4L2 call.
+pub fn kind_of(e: &std::io::Error) -> ErrorKind {
+    if e.kind() == std::io::ErrorKind::TimedOut {
+        return ErrorKind::Timeout;
+    }
+    match e.raw_os_error() {
+        // ENODEV (unplugged), ENOENT (no such node), ENXIO.
+        Some(19 | 2 | 6) => ErrorKind::Disconnected,
+        Some(13 | 1) => ErrorKind::Permission,
+        Some(16) => ErrorKind::Busy,
+        Some(4 | 11) => ErrorKind::Timeout,
+        _ => ErrorKind::Other,
+    }
+}
+
+fn err(what: impl std::fmt::Display, e: &std::io::Error) -> SensorError {
+    SensorError::device(DRIVER, kind_of(e), format!("{what}: {e}"))
+}
+
+/// Picks the device format: `wanted` if the device offers it, else the first of
+/// [`SourceFormat::preference`] it offers.
+///
+/// # Errors
+/// A message listing what the device offers when nothing fits.
+pub fn choose_format(
+    offered: &[[u8; 4]],
+    wanted: Option<SourceFormat>,
+    output: PixelFormat,
+) -> Result<SourceFormat, String> {
+    let list = || {
+        offered
+            .iter()
+            .map(|c| String::from_utf8_lossy(c).into_owned())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match wanted {
+        Some(f) if offered.contains(&f.fourcc()) => Ok(f),
+        Some(f) => Err(format!("the device does not offer {} (it offers {})", f.name(), list())),
+        None => SourceFormat::preference(output)
+            .into_iter()
+            .find(|f| offered.contains(&f.fourcc()))
+            .ok_or_else(|| {
+                format!(
+                    "the device offers none of YUYV, MJPG, RGB3, BGR3, GREY (it offers {})",
+                    list()
+                )
+            }),
+    }
+}
+
+/// An open V4L2 capture device.
+pub struct V4l2Source {
+    settings: V4l2Settings,
+    device: v4l::Device,
+    stream: Option<Stream<'static>>,
+    info: SourceInfo,
+    stride: usize,
+    crop_bounds: Option<selection::Rect>,
+}
+
+impl std::fmt::Debug for V4l2Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("V4l2Source")
+            .field("info", &self.info)
+            .field("stride", &self.stride)
+            .finish_non_exhaustive()
+    }
+}
+
+impl V4l2Source {
+    /// Opens the device and negotiates format, size and rate.
+    ///
+    /// # Errors
+    /// Kind `Disconnected` when the node is missing, `Permission` when it cannot be opened,
+    /// `Other` when it is no capture device or offers no usable format.
+    pub fn open(settings: V4l2Settings) -> Result<Self, SensorError> {
+        let (device, info, stride, crop_bounds) = Self::negotiate(&settings)?;
+        Ok(Self { settings, device, stream: None, info, stride, crop_bounds })
+    }
+
+    fn negotiate(
+        s: &V4l2Settings,
+    ) -> Result<(v4l::Device, SourceInfo, usize, Option<selection::Rect>), SensorError> {
+        let path = &s.device;
+        let device = v4l::Device::with_path(path)
+            .map_err(|e| err(format!("opening {}", path.display()), &e))?;
+        let caps = device.query_caps().map_err(|e| err("VIDIOC_QUERYCAP", &e))?;
+        let flags = caps.capabilities;
+        if !flags.contains(v4l::capability::Flags::VIDEO_CAPTURE)
+            || !flags.contains(v4l::capability::Flags::STREAMING)
+        {
+            return Err(SensorError::device(
+                DRIVER,
+                ErrorKind::Other,
+                format!(
+                    "{} ({}) is not a streaming video capture device",
+                    path.display(),
+                    caps.card
+                ),
+            ));
+        }
+        let offered: Vec<[u8; 4]> = device
+            .enum_formats()
+            .map_err(|e| err("VIDIOC_ENUM_FMT", &e))?
+            .into_iter()
+            .map(|d| d.fourcc.repr)
+            .collect();
+        let format = choose_format(&offered, s.format, s.output).map_err(|m| {
+            SensorError::device(DRIVER, ErrorKind::Other, format!("{}: {m}", path.display()))
+        })?;
+        let mut want = device.format().map_err(|e| err("VIDIOC_G_FMT", &e))?;
+        want.width = s.width;
+        want.height = s.height;
+        want.fourcc = v4l::FourCC::new(&format.fourcc());
+        // Let the driver choose the line length for the new size.
+        want.stride = 0;
+        want.size = 0;
+        let got = device.set_format(&want).map_err(|e| err("VIDIOC_S_FMT", &e))?;
+        let got_format = SourceFormat::from_fourcc(got.fourcc.repr).ok_or_else(|| {
+            SensorError::device(
+                DRIVER,
+                ErrorKind::Other,
+                format!("asked for {} but the device chose {}", format.name(), got.fourcc),
+            )
+        })?;
+        // Frame rate: not every device takes VIDIOC_S_PARM (HDMI inputs follow their timings).
+        let fps = s.fps.round().max(1.0) as u32;
+        let _ = device.set_params(&v4l::video::capture::Parameters::with_fps(fps));
+        let actual_fps = match device.params() {
+            Ok(p) if p.interval.numerator > 0 && p.interval.denominator > 0 => {
+                f64::from(p.interval.denominator) / f64::from(p.interval.numerator)
+            }
+            _ => s.fps,
+        };
+        let fd = device.handle().fd();
+        let crop_bounds = selection::get(fd, selection::Target::CropBounds).ok();
+        let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.clone());
+        tracing::info!(
+            device = %path.display(),
+            node = %canonical.display(),
+            card = %caps.card,
+            driver = %caps.driver,
+            bus = %caps.bus,
+            asked = %format!("{} {}x{} @ {} fps", s.format.map_or("auto", SourceFormat::name), s.width, s.height, s.fps),
+            negotiated = %format!("{} {}x{} @ {actual_fps:.2} fps, {} bytes/line", got.fourcc, got.width, got.height, got.stride),
+            hardware_crop = %crop_bounds.map_or_else(|| "not supported".to_owned(), |r| format!("bounds {}x{}+{}+{}", r.width, r.height, r.left, r.top)),
+            "V4L2 device negotiated"
+        );
+        let info = SourceInfo {
+            driver: DRIVER,
+            model: format!("{} ({})", caps.card, caps.driver),
+            serial: caps.bus,
+            width: got.width,
+            height: got.height,
+            fps: actual_fps,
+            format: got_format,
+        };
+        Ok((device, info, got.stride as usize, crop_bounds))
+    }
+
+    /// The selection API's crop bounds, where the device supports hardware cropping.
+    pub fn crop_bounds(&self) -> Option<selection::Rect> {
+        self.crop_bounds
+    }
+
+    /// The device path as configured.
+    pub fn path(&self) -> &Path {
+        &self.settings.device
+    }
+}
+
+impl FrameSource for V4l2Source {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn start(&mut self) -> Result<(), SensorError> {
+        let mut stream =
+            Stream::with_buffers(&self.device, Type::VideoCapture, self.settings.buffers.max(2))
+                .map_err(|e| err("VIDIOC_REQBUFS / mmap", &e))?;
+        stream.set_timeout(self.settings.timeout);
+        self.stream = Some(stream);
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), SensorError> {
+        // Dropping the stream stops it (VIDIOC_STREAMOFF) and unmaps the buffers.
+        self.stream = None;
+        Ok(())
+    }
+
+    fn capture(&mut self, store: &mut FrameStore) -> Result<Captured, SensorError> {
+        let stream = self
+            .stream
+            .as_mut()
+            .ok_or_else(|| SensorError::device(DRIVER, ErrorKind::Other, "capture before start"))?;
+        let (data, meta) = stream.next().map_err(|e| err("VIDIOC_DQBUF", &e))?;
+        let sequence = u64::from(meta.sequence);
+        let ts = meta.timestamp;
+        let timestamp_ns =
+            (ts.sec as u64).saturating_mul(1_000_000_000).saturating_add((ts.usec as u64) * 1000);
+        if meta.flags.bits() & BUF_FLAG_ERROR != 0 {
+            return Err(SensorError::device(
+                DRIVER,
+                ErrorKind::Protocol,
+                format!("buffer {sequence} flagged as damaged by the driver"),
+            ));
+        }
+        let used = (meta.bytesused as usize).min(data.len());
+        let bytes = if used == 0 { data } else { &data[..used] };
+        store
+            .load(bytes, self.info.width, self.info.height, self.stride, self.info.format)
+            .map_err(|e| {
+                SensorError::device(DRIVER, ErrorKind::Protocol, format!("frame {sequence}: {e}"))
+            })?;
+        Ok(Captured { sequence, timestamp_ns })
+    }
+
+    fn reconnect(&mut self) -> Result<(), SensorError> {
+        self.stream = None;
+        let (device, info, stride, crop_bounds) = Self::negotiate(&self.settings)?;
+        if (info.width, info.height) != (self.info.width, self.info.height) {
+            return Err(SensorError::device(
+                DRIVER,
+                ErrorKind::Other,
+                format!(
+                    "the device came back with {}x{} instead of {}x{}",
+                    info.width, info.height, self.info.width, self.info.height
+                ),
+            ));
+        }
+        self.device = device;
+        self.info = info;
+        self.stride = stride;
+        self.crop_bounds = crop_bounds;
+        self.start()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn format_choice_follows_config_then_preference() {
+        let vivid = [*b"YUYV", *b"GREY", *b"RGB3", *b"MJPG"];
+        assert_eq!(choose_format(&vivid, None, PixelFormat::Rgb24), Ok(SourceFormat::Rgb24));
+        assert_eq!(choose_format(&vivid, None, PixelFormat::Grey8), Ok(SourceFormat::Grey));
+        assert_eq!(
+            choose_format(&vivid, Some(SourceFormat::Mjpeg), PixelFormat::Rgb24),
+            Ok(SourceFormat::Mjpeg)
+        );
+        let webcam = [*b"MJPG", *b"YUYV"];
+        assert_eq!(choose_format(&webcam, None, PixelFormat::Rgb24), Ok(SourceFormat::Yuyv));
+        let e = choose_format(&webcam, Some(SourceFormat::Bgr24), PixelFormat::Rgb24).unwrap_err();
+        assert!(e.contains("MJPG, YUYV"), "{e}");
+        assert!(choose_format(&[*b"NV12"], None, PixelFormat::Rgb24).is_err());
+    }
+
+    #[test]
+    fn a_missing_node_is_disconnected_and_a_non_camera_is_refused() {
+        let settings = |device: &str| V4l2Settings {
+            device: device.into(),
+            width: 640,
+            height: 480,
+            fps: 30.0,
+            format: None,
+            output: PixelFormat::Rgb24,
+            buffers: 4,
+            timeout: Duration::from_millis(100),
+        };
+        let e = V4l2Source::open(settings("/dev/video-that-does-not-exist")).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Disconnected, "{e}");
+        let e = V4l2Source::open(settings("/dev/null")).unwrap_err();
+        assert_ne!(e.kind(), ErrorKind::Disconnected, "{e}");
+    }
+}
