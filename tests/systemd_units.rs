@@ -123,4 +123,13 @@ fn udev_rule_matches_the_protocol_ids() {
         }
     }
     assert!(matched, "no rule for {vid}:{pid}");
+    // The emulated machine's gadget enumerates with these ids, so the rule covers it too.
+    let lib = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("emulated/lib-fovea.sh"),
+    )
+    .unwrap();
+    assert!(
+        lib.contains(&format!("gadget_create {vid} {pid} ")),
+        "lib-fovea.sh must create the gadget as {vid}:{pid}"
+    );
 }
