@@ -45,14 +45,18 @@ command -v apt-get >/dev/null 2>&1 || die "apt-get not found: this script needs 
 
 if [ -n "$missing" ]; then
     log "missing:$missing -> installing qemu-system-x86 busybox-static cpio"
-    [ "$(id -u)" = 0 ] || die "installing packages needs root (missing:$missing)"
+    sudo=""
+    if [ "$(id -u)" != 0 ]; then
+        command -v sudo >/dev/null 2>&1 || die "installing packages needs root or sudo (missing:$missing)"
+        sudo="sudo"
+    fi
     pkgs="qemu-system-x86 busybox-static cpio"
     # shellcheck disable=SC2086
-    if ! DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $pkgs; then
+    if ! $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $pkgs; then
         log "apt-get install failed; running apt-get update and retrying"
-        apt-get update || die "apt-get update failed"
+        $sudo apt-get update || die "apt-get update failed"
         # shellcheck disable=SC2086
-        DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $pkgs \
+        $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends $pkgs \
             || die "apt-get install $pkgs failed"
     fi
     command -v qemu-system-x86_64 >/dev/null 2>&1 || die "qemu-system-x86_64 still missing after install"
