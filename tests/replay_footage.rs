@@ -23,8 +23,10 @@ fn u(v: &Value, k: &str) -> u64 {
     v[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {v}"))
 }
 
-/// The footage, prepared once under the build folder.
+/// The footage, prepared once under the build folder (one test at a time runs the script).
 fn footage() -> PathBuf {
+    static ONCE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = ONCE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let target = bin("fovead").parent().unwrap().parent().unwrap().join("footage/pets09");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/pets09.sh");
     let out = Command::new(&script).arg(&target).arg(FRAMES.to_string()).output().unwrap();
@@ -225,4 +227,31 @@ fn the_y4m_conversion_matches_ffmpegs_rgb() {
     let text = String::from_utf8_lossy(&stat.stdout);
     assert!(text.contains("format Y4M"), "{text}");
     daemon.terminate(Duration::from_secs(10));
+}
+
+#[test]
+fn a_jpeg_folder_decodes_to_the_same_frames_as_the_pngs() {
+    use fovea_drivers::replay::{ReplayPacing, ReplaySettings, ReplaySource};
+    use fovea_drivers::soft::{FrameSource, FrameStore};
+    let footage = footage();
+    let settings = ReplaySettings {
+        path: footage.join("jpg"),
+        fps: Some(10.0),
+        pacing: ReplayPacing::LockStep,
+        looping: false,
+    };
+    let mut src = ReplaySource::open(settings).unwrap();
+    assert_eq!((src.info().width, src.info().height), (W as u32, H as u32));
+    src.start().unwrap();
+    let mut store = FrameStore::new(fovea_drivers::PixelFormat::Rgb24);
+    for n in 0..5u64 {
+        let c = src.capture(&mut store).unwrap();
+        assert_eq!(c.sequence, n);
+        let png = source(&footage, n);
+        let mean =
+            store.data().iter().zip(&png).map(|(a, b)| f64::from(a.abs_diff(*b))).sum::<f64>()
+                / png.len() as f64;
+        assert!(mean < 4.0, "JPEG frame {n} differs from the PNG by {mean:.2} on average");
+    }
+    assert!(src.capture(&mut store).is_err(), "five frames, then the end of the footage");
 }

@@ -10,7 +10,7 @@
 set -euo pipefail
 out=${1:?usage: pets09.sh OUT_DIR [FRAMES]}
 frames=${2:-120}
-stamp="$out/done-$frames"
+stamp="$out/done-$frames-v2"
 [[ -f "$stamp" ]] && exit 0
 command -v ffmpeg >/dev/null || { echo "pets09.sh: ffmpeg not found (apt-get install ffmpeg, or scripts/setup.sh test)" >&2; exit 1; }
 mkdir -p "$out"
@@ -28,11 +28,14 @@ if [[ ! -f "$avi" ]]; then
     mv "$tmp/usr/share/doc/opencv-doc/examples/data/vtest.avi" "$avi"
   fi
 fi
-rm -rf "$out/png" "$out/vtest.y4m" "$out"/done-*
+rm -rf "$out/png" "$out/jpg" "$out/vtest.y4m" "$out"/done-*
 mkdir -p "$out/png"
 echo "pets09.sh: converting $frames frames of $avi with ffmpeg" >&2
 ffmpeg -nostdin -v error -i "$avi" -frames:v "$frames" -pix_fmt rgb24 "$out/png/%04d.png"
 ffmpeg -nostdin -v error -i "$avi" -frames:v "$frames" -pix_fmt yuv420p -f yuv4mpegpipe "$out/vtest.y4m"
+# A few JPEG frames, for the JPEG decoder (the MJPEG and JPEG-folder path).
+mkdir -p "$out/jpg"
+ffmpeg -nostdin -v error -i "$avi" -frames:v 5 -q:v 2 "$out/jpg/%04d.jpg"
 n=$(find "$out/png" -name '*.png' | wc -l)
 [[ "$n" -eq "$frames" ]] || { echo "pets09.sh: ffmpeg wrote $n frames, expected $frames" >&2; exit 1; }
 touch "$stamp"
