@@ -9,9 +9,12 @@ use std::time::Instant;
 
 use anyhow::{Context as _, bail};
 use fovea_eval::report::{aggregate, markdown, svg};
-use fovea_eval::{Detectors, EvalSpec, Method, RunResult, Task, replicate_full, run_scene_budget};
+use fovea_eval::{
+    Detectors, EvalSpec, LearnedModels, Method, RunResult, Task, replicate_full, run_scene_budget,
+};
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, YoloDetector};
+use fovea_perception::learned::{Decode, LearnedPolicy, RoiEncoder, SetTransformerNet};
 
 /// Files and knobs of one evaluation.
 pub struct EvalArgs<'a> {
@@ -25,6 +28,51 @@ pub struct EvalArgs<'a> {
     pub out: &'a Path,
     /// Worker threads.
     pub jobs: usize,
+    /// The learned policy's networks (loaded when the spec lists `learned`).
+    pub learned: LearnedPaths<'a>,
+}
+
+/// Where the learned policy's networks are.
+pub struct LearnedPaths<'a> {
+    /// ROI encoder.
+    pub encoder: &'a Path,
+    /// Tracking policy.
+    pub tracking: &'a Path,
+    /// Text policy.
+    pub text: &'a Path,
+}
+
+struct LearnedBytes {
+    encoder: Vec<u8>,
+    tracking: Vec<u8>,
+    text: Vec<u8>,
+}
+
+impl LearnedBytes {
+    fn read(p: &LearnedPaths<'_>) -> anyhow::Result<Self> {
+        let r = |path: &Path| {
+            std::fs::read(path).with_context(|| {
+                format!(
+                    "reading {} (the spec lists `learned`; train it with `train/train.sh policy` or remove `learned` from the methods)",
+                    path.display()
+                )
+            })
+        };
+        Ok(Self { encoder: r(p.encoder)?, tracking: r(p.tracking)?, text: r(p.text)? })
+    }
+
+    fn load(&self) -> anyhow::Result<LearnedModels> {
+        let policy = |bytes: &[u8], what: &str| -> anyhow::Result<LearnedPolicy> {
+            let net = SetTransformerNet::new(bytes, 1).with_context(|| format!("{what} policy"))?;
+            Ok(LearnedPolicy::new(net, Decode::Argmax))
+        };
+        Ok(LearnedModels {
+            encoder: RoiEncoder::new(&self.encoder, 1).context("ROI encoder")?,
+            tracking: policy(&self.tracking, "tracking")?,
+            text: policy(&self.text, "text")?,
+            errors: Vec::new(),
+        })
+    }
 }
 
 fn load(bytes: &[u8], confidence: f32) -> anyhow::Result<YoloDetector> {
@@ -67,6 +115,13 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
     // Fail early on a bad model, before any worker starts.
     load(&det_bytes, spec.confidence).context("saliency detector")?;
     load(&down_bytes, spec.confidence).context("downstream detector")?;
+    let learned_bytes = if spec.methods.contains(&Method::Learned) {
+        let b = LearnedBytes::read(&args.learned)?;
+        b.load()?;
+        Some(b)
+    } else {
+        None
+    };
     std::fs::create_dir_all(args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
@@ -116,6 +171,16 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
                             return;
                         }
                     };
+                let mut learned = match learned_bytes.as_ref().map(LearnedBytes::load).transpose() {
+                    Ok(l) => l,
+                    Err(e) => {
+                        errors
+                            .lock()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner)
+                            .push(format!("{e:#}"));
+                        return;
+                    }
+                };
                 loop {
                     if stop.load(Ordering::Relaxed) {
                         return;
@@ -123,9 +188,22 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(scene, budget)) = jobs.get(i) else { return };
                     let mut report = |w: &str| progress(w);
-                    let mut det = Detectors { saliency: &mut sal, downstream: &mut down };
+                    let mut det = Detectors {
+                        saliency: &mut sal,
+                        downstream: &mut down,
+                        learned: learned.as_mut(),
+                    };
                     let r =
                         run_scene_budget(&spec, &spec.scenes[scene], budget, &mut det, &mut report);
+                    if let Some(m) = learned.as_mut()
+                        && let Some(e) = m.errors.drain(..).next()
+                    {
+                        errors
+                            .lock()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner)
+                            .push(format!("learned policy: {e}"));
+                        return;
+                    }
                     results.lock().unwrap_or_else(std::sync::PoisonError::into_inner).extend(r);
                 }
             });

@@ -5,6 +5,8 @@ mod dataset;
 mod eval;
 mod image;
 mod list;
+mod npy;
+mod policy_data;
 mod record;
 mod snapshot;
 mod stat;
@@ -128,6 +130,15 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "eval-out")]
         out: PathBuf,
+        /// ROI encoder of the learned policy (ONNX).
+        #[arg(long, default_value = "models/policy/fovea-mobilenetv3-small-roi96.onnx")]
+        roi_encoder: PathBuf,
+        /// Learned policy for the tracking tasks (ONNX).
+        #[arg(long, default_value = "models/policy/fovea-policy-tracking.onnx")]
+        policy_tracking: PathBuf,
+        /// Learned policy for reading text (ONNX).
+        #[arg(long, default_value = "models/policy/fovea-policy-text.onnx")]
+        policy_text: PathBuf,
         /// Worker threads.
         #[arg(long, default_value_t = 2)]
         jobs: usize,
@@ -166,6 +177,65 @@ enum DatasetCommand {
         #[arg(long, value_enum, default_value_t = dataset::LabelKind::Detect)]
         labels: dataset::LabelKind,
     },
+    /// Object crops (`crops.npy`, `labels.npy`) cut out of full-resolution ROI windows, for
+    /// training the learned policy's ROI encoder.
+    Crops {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Crops.
+        #[arg(long, default_value_t = 6000)]
+        count: u32,
+        /// Crop side in pixels (the encoder's input).
+        #[arg(long, default_value_t = 96)]
+        size: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 2028)]
+        seed: u64,
+    },
+    /// Token inputs and supervision targets (`.npy`) of the learned policy, from scenes run in
+    /// lock-step through the detector, tracker and ROI encoder (`docs/policy.md`).
+    Policy {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// `tracking` (keep the conditioned target in the ROI) or `text` (read unread text).
+        #[arg(long, value_enum)]
+        task: PolicyTaskArg,
+        /// Scenes.
+        #[arg(long, default_value_t = 40)]
+        scenes: u32,
+        /// Frames per scene.
+        #[arg(long, default_value_t = 240)]
+        frames: u32,
+        /// A sample every this many frames.
+        #[arg(long, default_value_t = 4)]
+        sample_every: u32,
+        /// Probability that the behaviour policy explores at a replan.
+        #[arg(long, default_value_t = 0.5)]
+        explore: f64,
+        /// Seed (training scenes are drawn from it).
+        #[arg(long, default_value_t = 2029)]
+        seed: u64,
+        /// Saliency detector (ONNX).
+        #[arg(long, default_value = "models/detector/fovea-yolo11n-det-480x288.onnx")]
+        detector: PathBuf,
+        /// ROI encoder (ONNX).
+        #[arg(long, default_value = "models/policy/fovea-mobilenetv3-small-roi96.onnx")]
+        roi_encoder: PathBuf,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+    },
+}
+
+/// `fovea dataset policy --task`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum PolicyTaskArg {
+    /// Conditioned target tracking.
+    Tracking,
+    /// Text reading.
+    Text,
 }
 
 /// Offline commands (dataset, track) return before shared memory is opened.
@@ -219,6 +289,53 @@ fn run(args: Args) -> anyhow::Result<()> {
         };
         return dataset::run(&spec, out);
     }
+    if let Command::Dataset(DatasetCommand::Crops { out, count, size, seed }) = &args.command {
+        return policy_data::crops(out, *count, *size, *seed, (480, 270));
+    }
+    if let Command::Dataset(DatasetCommand::Policy {
+        out,
+        task,
+        scenes,
+        frames,
+        sample_every,
+        explore,
+        seed,
+        detector,
+        roi_encoder,
+        jobs,
+    }) = &args.command
+    {
+        if *frames < 2 || *sample_every == 0 || !(0.0..=1.0).contains(explore) {
+            anyhow::bail!("need --frames >= 2, --sample-every >= 1 and --explore in [0, 1]");
+        }
+        let spec = fovea_eval::dataset::PolicyDataSpec {
+            task: match task {
+                PolicyTaskArg::Tracking => fovea_eval::dataset::PolicyTask::Tracking,
+                PolicyTaskArg::Text => fovea_eval::dataset::PolicyTask::Text,
+            },
+            seed: *seed,
+            sensor: [1920, 1080],
+            fps: 30.0,
+            frames: *frames,
+            budgets: vec![0.25, 0.125, 0.0625],
+            history: 4,
+            horizon: 16,
+            replan_interval: 8,
+            control_delay: 4,
+            sample_every: *sample_every,
+            explore: *explore,
+            text_min_height_px: 12.0,
+            max_objects: 25,
+        };
+        let a = policy_data::PolicyArgs {
+            out,
+            scenes: *scenes,
+            detector,
+            encoder: roi_encoder,
+            jobs: *jobs,
+        };
+        return policy_data::policy(&spec, &a, &stop);
+    }
     if let Command::Track {
         det,
         out,
@@ -259,13 +376,28 @@ fn run(args: Args) -> anyhow::Result<()> {
         track::run(det, out, cfg)?;
         return Ok(());
     }
-    if let Command::Eval { scenes, detector, downstream, out, jobs } = &args.command {
+    if let Command::Eval {
+        scenes,
+        detector,
+        downstream,
+        out,
+        jobs,
+        roi_encoder,
+        policy_tracking,
+        policy_text,
+    } = &args.command
+    {
         let a = eval::EvalArgs {
             scenes,
             detector,
             downstream: downstream.as_deref(),
             out,
             jobs: *jobs,
+            learned: eval::LearnedPaths {
+                encoder: roi_encoder,
+                tracking: policy_tracking,
+                text: policy_text,
+            },
         };
         return eval::run(&a, &stop);
     }

@@ -8,11 +8,16 @@
 //! # Layout
 //! - [`spec`]: what to run (from a TOML file of seeds and scene settings).
 //! - [`sim`]: one scene at one budget, every method and task.
+//! - [`dataset`]: the learned policy's training data (lock-step scenes, supervision).
+//! - [`learned`]: the learned policy's observations, conditioning and training targets.
 //! - [`report`]: aggregation, Markdown tables, SVG plot.
 
+pub mod dataset;
+pub mod learned;
 pub mod report;
 pub mod sim;
 pub mod spec;
 
+pub use learned::LearnedModels;
 pub use sim::{Detectors, RunResult, replicate_full, run_scene_budget};
 pub use spec::{EvalSpec, Method, SceneSpec, Task};

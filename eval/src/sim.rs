@@ -18,10 +18,13 @@ use fovea_perception::policy::{
     FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
     Policy, SaccadePolicy, Salience, SalientPolicy, Window,
 };
-use fovea_perception::{BBox, Detection, Tracker, TrackerConfig};
+use fovea_perception::{BBox, Tracker, TrackerConfig};
 use fovea_scene::{GroundTruth, ImageMut, Layout, ObjectClass, PixelRect, Scene, SceneConfig};
 use serde::Serialize;
 
+use crate::learned::{
+    LearnedModels, OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe,
+};
 use crate::spec::{
     EvalSpec, Method, SceneSpec, Task, foveated_ffov_scale, foveated_roi_fraction, temporal_period,
 };
@@ -59,12 +62,15 @@ pub struct RunResult {
     pub frames: usize,
 }
 
-/// The two detectors: saliency (FFoV) and downstream (crops around the target).
+/// The models of an evaluation: the two detectors, saliency (FFoV) and downstream (crops
+/// around the target), and the learned policy's networks when `learned` is evaluated.
 pub struct Detectors<'a> {
     /// Runs on the whole FFoV.
     pub saliency: &'a mut YoloDetector,
     /// Runs on crops of the acquired pixels around the target's predicted position.
     pub downstream: &'a mut YoloDetector,
+    /// The learned policy (required when the spec lists `learned`).
+    pub learned: Option<&'a mut LearnedModels>,
 }
 
 /// Progress callback: `(what finished)`.
@@ -82,18 +88,50 @@ struct Acquired {
 }
 
 /// Ground truth of a scene, frame by frame (computed once).
-struct Truth {
-    frames: Vec<Vec<GroundTruth>>,
+pub(crate) struct Truth {
+    pub(crate) frames: Vec<Vec<GroundTruth>>,
 }
 
 impl Truth {
-    fn find(&self, n: usize, id: u32) -> Option<BBox> {
+    /// The ground truth of frames `start .. start + n` of `scene`.
+    pub(crate) fn of(scene: &Scene, start: u64, n: usize) -> Self {
+        Self {
+            frames: (0..n as u64)
+                .map(|i| {
+                    let mut v = Vec::new();
+                    scene.ground_truth(start + i, &mut v);
+                    v
+                })
+                .collect(),
+        }
+    }
+
+    pub(crate) fn find(&self, n: usize, id: u32) -> Option<BBox> {
         self.frames[n].iter().find(|g| g.id == id).map(bbox_of)
     }
 }
 
-fn bbox_of(g: &GroundTruth) -> BBox {
+pub(crate) fn bbox_of(g: &GroundTruth) -> BBox {
     BBox::from_xywh(g.bbox.x, g.bbox.y, g.bbox.w, g.bbox.h)
+}
+
+/// The foveated acquisition at `budget` on a `sw × sh` sensor: the plan geometry (ROI of
+/// `budget / 2` of the field of view) and the FFoV size (scale `sqrt(budget / 2)`).
+pub(crate) fn foveated_geometry(sw: u32, sh: u32, budget: f64) -> (PlanGeometry, u32, u32) {
+    let fs = foveated_ffov_scale(budget);
+    let (fw, fh) = (
+        ((f64::from(sw) * fs).round() as u32).max(1),
+        ((f64::from(sh) * fs).round() as u32).max(1),
+    );
+    let side = foveated_roi_fraction(budget).sqrt();
+    let g = PlanGeometry {
+        sensor_width: sw,
+        sensor_height: sh,
+        roi_width: ((f64::from(sw) * side).round() as u32).max(1),
+        roi_height: ((f64::from(sh) * side).round() as u32).max(1),
+        track_to_sensor: sw as f32 / fw as f32,
+    };
+    (g, fw, fh)
 }
 
 struct TargetOracle<'a> {
@@ -110,7 +148,14 @@ impl Oracle for TargetOracle<'_> {
 }
 
 /// Renders `window` of the scene at `out_w × out_h` into `buf` (RGB).
-fn render(scene: &Scene, seq: u64, window: PixelRect, out_w: u32, out_h: u32, buf: &mut Vec<u8>) {
+pub(crate) fn render(
+    scene: &Scene,
+    seq: u64,
+    window: PixelRect,
+    out_w: u32,
+    out_h: u32,
+    buf: &mut Vec<u8>,
+) {
     buf.resize((out_w * out_h * 3) as usize, 0);
     let mut img = ImageMut {
         data: buf,
@@ -126,12 +171,12 @@ fn render(scene: &Scene, seq: u64, window: PixelRect, out_w: u32, out_h: u32, bu
     }
 }
 
-fn frame_view(buf: &[u8], w: u32, h: u32) -> FrameView<'_> {
+pub(crate) fn frame_view(buf: &[u8], w: u32, h: u32) -> FrameView<'_> {
     FrameView { data: buf, width: w, height: h, stride: w as usize * 3, format: FrameFormat::Rgb24 }
 }
 
 /// The downstream tracker's target for a tracking task.
-fn target_of(task: Task, scene: &SceneSpec, truth: &Truth) -> Option<(u32, u32)> {
+pub(crate) fn target_of(task: Task, scene: &SceneSpec, truth: &Truth) -> Option<(u32, u32)> {
     let first = &truth.frames[0];
     match task {
         Task::Ball => first.iter().find(|g| g.class == ObjectClass::Ball).map(|g| (g.id, BALL)),
@@ -179,41 +224,29 @@ pub fn run_scene_budget(
     };
     let n_frames = spec.frames as usize;
     let start = scene_spec.start_frame;
-    let truth = Truth {
-        frames: (0..n_frames as u64)
-            .map(|n| {
-                let mut v = Vec::new();
-                scene.ground_truth(start + n, &mut v);
-                v
-            })
-            .collect(),
-    };
+    let truth = Truth::of(&scene, start, n_frames);
 
     // The foveated acquisition's FFoV and its saliency detections, shared by every policy.
-    let fs = foveated_ffov_scale(budget);
-    let (fw, fh) = (
-        ((f64::from(sw) * fs).round() as u32).max(1),
-        ((f64::from(sh) * fs).round() as u32).max(1),
-    );
-    let side = foveated_roi_fraction(budget).sqrt();
-    let geometry = PlanGeometry {
-        sensor_width: sw,
-        sensor_height: sh,
-        roi_width: ((f64::from(sw) * side).round() as u32).max(1),
-        roi_height: ((f64::from(sh) * side).round() as u32).max(1),
-        track_to_sensor: sw as f32 / fw as f32,
-    };
+    let (geometry, fw, fh) = foveated_geometry(sw, sh, budget);
     let need_saliency = spec.methods.iter().any(|m| m.is_foveated());
-    let mut saliency: Vec<Vec<Detection>> = Vec::new();
+    let need_features = spec.methods.contains(&Method::Learned) && det.learned.is_some();
+    let mut saliency: Vec<SaliencyFrame> = Vec::new();
+    let mut first_map = OwnedFeatureMap::default();
     if need_saliency {
         let mut buf = Vec::new();
-        let mut out = Vec::new();
         for n in 0..n_frames {
             render(&scene, start + n as u64, PixelRect::new(0, 0, sw, sh), fw, fh, &mut buf);
-            if det.saliency.detect(&frame_view(&buf, fw, fh), &mut out).is_err() {
-                out.clear();
+            let mut frame = SaliencyFrame::default();
+            if det.saliency.detect(&frame_view(&buf, fw, fh), &mut frame.detections).is_err() {
+                frame.detections.clear();
             }
-            saliency.push(out.clone());
+            if need_features && let Some(map) = det.saliency.feature_map() {
+                detection_features(&map, &frame.detections, &mut frame.global);
+                if n == 0 {
+                    first_map = OwnedFeatureMap::of(&map);
+                }
+            }
+            saliency.push(frame);
         }
         progress(&format!(
             "scene {} budget {budget}: saliency on {n_frames} FFoV frames",
@@ -233,8 +266,22 @@ pub fn run_scene_budget(
                 continue;
             }
             let target = target_of(task, scene_spec, &truth);
+            if method == Method::Learned && det.learned.is_none() {
+                continue; // refused up front by the caller; nothing to score without models
+            }
             let windows = if method.is_foveated() {
-                Some(schedule(spec, method, task, target, &geometry, &saliency, &truth, start))
+                let learned = if method == Method::Learned {
+                    det.learned.as_deref_mut().map(|m| LearnedRun {
+                        models: m,
+                        scene: &scene,
+                        first_map: &first_map,
+                    })
+                } else {
+                    None
+                };
+                Some(schedule(
+                    spec, method, task, target, &geometry, &saliency, &truth, start, learned,
+                ))
             } else {
                 None
             };
@@ -324,6 +371,13 @@ pub fn replicate_full(spec: &EvalSpec, results: &mut Vec<RunResult>) {
     }
 }
 
+/// What the learned method needs besides the tracks.
+struct LearnedRun<'a> {
+    models: &'a mut LearnedModels,
+    scene: &'a Scene,
+    first_map: &'a OwnedFeatureMap,
+}
+
 /// The ROI window of every frame for a foveated method: the saliency pipeline in lock-step.
 #[allow(clippy::too_many_arguments)]
 fn schedule(
@@ -332,16 +386,17 @@ fn schedule(
     task: Task,
     target: Option<(u32, u32)>,
     g: &PlanGeometry,
-    saliency: &[Vec<Detection>],
+    saliency: &[SaliencyFrame],
     truth: &Truth,
     start: u64,
+    mut learned: Option<LearnedRun<'_>>,
 ) -> Vec<Window> {
     let n_frames = saliency.len();
     let mut tracker =
         Tracker::new(TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() });
     let initial = target.and_then(|(id, _)| truth.find(0, id));
     let read: Rc<RefCell<HashSet<u32>>> = Rc::new(RefCell::new(HashSet::new()));
-    let mut policy: Box<dyn Policy> = match method {
+    let mut heuristic: Box<dyn Policy> = match method {
         Method::Largest => Box::new(SalientPolicy::new(Salience::Largest)),
         Method::Confident => Box::new(SalientPolicy::new(Salience::Confident)),
         Method::Saccade => Box::new(SaccadePolicy::new(vec![TEXT], 2)),
@@ -352,12 +407,20 @@ fn schedule(
         Method::Oracle => Box::new(OraclePolicy),
         _ => Box::new(FixedPolicy::default()),
     };
+    if let Some(run) = learned.as_mut() {
+        let m = &mut *run.models;
+        let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
+        p.reset();
+        let cond = if task == Task::Text { None } else { initial };
+        condition(p.builder_mut(), run.first_map, cond, g);
+    }
+    let mut roi_buf = Vec::new();
     let oracle = target.map(|(id, _)| TargetOracle { truth, start, id });
     let mut planned: BTreeMap<u64, Window> = BTreeMap::new();
     let mut out: Vec<PlannedWindow> = Vec::new();
     let mut current = g.centre();
     let mut windows = Vec::with_capacity(n_frames);
-    for (n, dets) in saliency.iter().enumerate() {
+    for (n, frame) in saliency.iter().enumerate() {
         let seq = start + n as u64;
         // The window of this frame was decided by plans made before it.
         if let Some(w) = planned.remove(&seq) {
@@ -365,7 +428,24 @@ fn schedule(
         }
         planned.retain(|s, _| *s > seq);
         windows.push(current);
-        tracker.update(seq, dets);
+        tracker.update(seq, &frame.detections);
+        if let Some(run) = learned.as_mut() {
+            let m = &mut *run.models;
+            let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
+            if let Err(e) = observe(
+                p.builder_mut(),
+                &mut m.encoder,
+                run.scene,
+                seq,
+                tracker.tracks(),
+                frame,
+                &current,
+                g,
+                &mut roi_buf,
+            ) {
+                m.errors.push(format!("ROI encoder at frame {seq}: {e}"));
+            }
+        }
         if n % spec.replan_interval as usize == 0 {
             let ctx = PlanContext {
                 source_sequence: seq,
@@ -374,7 +454,17 @@ fn schedule(
                 tracks: tracker.tracks(),
                 oracle: oracle.as_ref().map(|o| o as &dyn Oracle),
             };
-            policy.plan(&ctx, &mut out);
+            match learned.as_mut() {
+                Some(run) => {
+                    let m = &mut *run.models;
+                    let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
+                    p.plan(&ctx, &mut out);
+                    if let Some(e) = p.last_error() {
+                        m.errors.push(format!("policy at frame {seq}: {e}"));
+                    }
+                }
+                None => heuristic.plan(&ctx, &mut out),
+            }
             // Receding horizon: the new plan replaces everything from the first frame it can
             // still command (control delay) on.
             let first = seq + u64::from(spec.control_delay);

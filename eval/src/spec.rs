@@ -25,11 +25,13 @@ pub enum Method {
     Follow,
     /// Foveated, ROI where the ground truth says the target is (upper bound of policies).
     Oracle,
+    /// Foveated, the learned Set Transformer policy (`models/policy/`).
+    Learned,
 }
 
 impl Method {
     /// Every method, in table order.
-    pub const ALL: [Method; 9] = [
+    pub const ALL: [Method; 10] = [
         Method::Full,
         Method::Oracle,
         Method::Spatial,
@@ -39,6 +41,7 @@ impl Method {
         Method::Confident,
         Method::Saccade,
         Method::Follow,
+        Method::Learned,
     ];
 
     /// Name as in the spec file.
@@ -53,6 +56,7 @@ impl Method {
             Method::Saccade => "saccade",
             Method::Follow => "follow",
             Method::Oracle => "oracle",
+            Method::Learned => "learned",
         }
     }
 
@@ -269,7 +273,7 @@ mod tests {
     fn parses_defaults_and_refuses_nonsense() {
         let s = EvalSpec::parse("[[scene]]\nseed = 3\n").unwrap();
         assert_eq!(s.frames, 150);
-        assert_eq!(s.methods.len(), 9);
+        assert_eq!(s.methods.len(), 10);
         assert_eq!(s.scenes[0].players, 14);
         assert!(EvalSpec::parse("").is_err());
         assert!(EvalSpec::parse("budgets = [2.0]\n[[scene]]\nseed = 1\n").is_err());

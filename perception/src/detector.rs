@@ -67,7 +67,7 @@ pub enum DetectorError {
     Frame(String),
 }
 
-fn inference(e: impl std::fmt::Display) -> DetectorError {
+pub(crate) fn inference(e: impl std::fmt::Display) -> DetectorError {
     DetectorError::Inference(format!("{e:#}"))
 }
 
@@ -424,7 +424,7 @@ impl YoloDetector {
 
 /// `(parameters, GFLOPs)` of a decluttered model: constants' elements, and 2 × the
 /// multiply-adds tract's cost model reports.
-fn count_cost(model: &TypedModel) -> (u64, f64) {
+pub(crate) fn count_cost(model: &TypedModel) -> (u64, f64) {
     let mut params = 0u64;
     let mut fma = 0f64;
     for node in model.nodes() {

@@ -12,12 +12,15 @@
 //! - [`kalman`]: constant-velocity box filter.
 //! - [`tracker`]: association, birth/death, gap-filled history, prediction.
 //! - [`mot`]: MOTChallenge text files.
+//! - [`policy`]: the heuristic scanpath policies and the plan geometry.
+//! - [`learned`]: the learned policy (object tokens, ROI encoder, Set Transformer).
 
 pub mod detection;
 pub mod detector;
 pub mod geometry;
 pub mod hungarian;
 pub mod kalman;
+pub mod learned;
 pub mod mot;
 pub mod policy;
 pub mod tracker;

@@ -140,6 +140,8 @@ pub mod code {
     pub const FOLLOW: u32 = 6;
     /// [`super::OraclePolicy`].
     pub const ORACLE: u32 = 7;
+    /// [`crate::learned::LearnedPolicy`].
+    pub const LEARNED: u32 = 8;
 }
 
 /// Windows following `track` for the horizon, from its predicted positions.

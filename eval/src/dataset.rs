@@ -1,0 +1,279 @@
+//! Training data for the learned policy: scenes run in lock-step through the real saliency
+//! pipeline (detector, tracker, token builder, ROI encoder), with the supervision targets of
+//! [`crate::learned`] computed from the ground truth at every sampled planning step.
+//!
+//! The ROI that is actually acquired while the data are generated (and so which objects get
+//! ROI features, and which text counts as read) comes from a behaviour policy: at each replan,
+//! with probability `explore` the ROI follows one live track chosen at random for the whole
+//! horizon, otherwise it follows the supervision targets themselves (the teacher). The scenes
+//! are drawn from `seed` and never coincide with the evaluation's scenes (those use small
+//! hand-picked seeds; these are 64-bit hashes).
+
+use std::collections::{BTreeMap, HashSet};
+
+use fovea_perception::detector::YoloDetector;
+use fovea_perception::learned::{RoiEncoder, TokenBatch, TokenBuilder, TokenShape, roi_align_len};
+use fovea_perception::policy::Window;
+use fovea_perception::{Tracker, TrackerConfig};
+use fovea_scene::{GroundTruth, ObjectClass, PixelRect, Scene, SceneConfig};
+
+use crate::learned::{
+    OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe, patches_read, targets,
+};
+use crate::sim::{Truth, bbox_of, foveated_geometry, frame_view, render};
+
+/// Which objective the data supervise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolicyTask {
+    /// Keep a conditioned target (ball, referee or a player) in the ROI.
+    Tracking,
+    /// Capture text patches not read yet.
+    Text,
+}
+
+/// What to generate.
+#[derive(Debug, Clone)]
+pub struct PolicyDataSpec {
+    /// Objective.
+    pub task: PolicyTask,
+    /// Seed of the whole set.
+    pub seed: u64,
+    /// Sensor size.
+    pub sensor: [u32; 2],
+    /// Frames per second.
+    pub fps: f64,
+    /// Frames per scene.
+    pub frames: u32,
+    /// Pixel budgets; each scene uses one, drawn from the seed.
+    pub budgets: Vec<f64>,
+    /// T_o.
+    pub history: u32,
+    /// T_p.
+    pub horizon: u32,
+    /// T_a.
+    pub replan_interval: u32,
+    /// Frames from a plan's source frame to the first frame it commands.
+    pub control_delay: u32,
+    /// A sample every this many frames.
+    pub sample_every: u32,
+    /// Probability that a replan of the behaviour policy explores (random track).
+    pub explore: f64,
+    /// Legibility threshold (the evaluation's).
+    pub text_min_height_px: f32,
+    /// Object slots.
+    pub max_objects: usize,
+}
+
+/// One planning step: the tokens, and per planned frame a target distribution over the slots
+/// and whether that frame is supervised.
+#[derive(Debug, Clone)]
+pub struct PolicySample {
+    /// Model inputs.
+    pub tokens: TokenBatch,
+    /// `T_p × N`.
+    pub target: Vec<f32>,
+    /// `T_p`.
+    pub target_mask: Vec<f32>,
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A seeded generator of uniform numbers in `[0, 1)`.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = splitmix(self.0);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn below(&mut self, n: usize) -> usize {
+        ((self.next() * n as f64) as usize).min(n.saturating_sub(1))
+    }
+}
+
+/// Scene settings, first frame and budget of training scene `index`.
+pub fn scene_of(spec: &PolicyDataSpec, index: u64) -> (SceneConfig, u64, f64) {
+    let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(977).wrapping_add(k)));
+    let cfg = SceneConfig {
+        seed: h(1),
+        sensor_width: spec.sensor[0],
+        sensor_height: spec.sensor[1],
+        fps: spec.fps,
+        players: 8 + (h(2) % 13) as u32,
+        referees: 1,
+        ball: true,
+        text_patches: 3 + (h(3) % 6) as u32,
+    };
+    let budget = spec.budgets[(h(4) % spec.budgets.len().max(1) as u64) as usize];
+    (cfg, h(5) % 20_000, budget)
+}
+
+/// The conditioned target of a tracking scene: a class among ball, referee and player (those
+/// present), then an object of it, from the scene's frame 0.
+fn pick_target(first: &[GroundTruth], sw: u32, sh: u32, rng: &mut Rng) -> Option<u32> {
+    let on_sensor = |g: &&GroundTruth| {
+        let b = bbox_of(g);
+        b.x1 >= 0.0 && b.y1 >= 0.0 && b.x2 <= sw as f32 && b.y2 <= sh as f32
+    };
+    let classes: Vec<ObjectClass> = [ObjectClass::Ball, ObjectClass::Referee, ObjectClass::Player]
+        .into_iter()
+        .filter(|c| first.iter().filter(on_sensor).any(|g| g.class == *c))
+        .collect();
+    if classes.is_empty() {
+        return None;
+    }
+    let class = classes[rng.below(classes.len())];
+    let of: Vec<&GroundTruth> =
+        first.iter().filter(on_sensor).filter(|g| g.class == class).collect();
+    Some(of[rng.below(of.len())].id)
+}
+
+/// Runs training scene `index` and returns its samples.
+///
+/// # Errors
+/// A message when the scene cannot be built or a network fails.
+pub fn scene_samples(
+    spec: &PolicyDataSpec,
+    index: u64,
+    detector: &mut YoloDetector,
+    encoder: &mut RoiEncoder,
+) -> Result<Vec<PolicySample>, String> {
+    let (cfg, start, budget) = scene_of(spec, index);
+    let (sw, sh) = (spec.sensor[0], spec.sensor[1]);
+    let scene = Scene::new(cfg).map_err(|e| format!("scene {index}: {e}"))?;
+    let n_frames = spec.frames as usize;
+    let truth = Truth::of(&scene, start, n_frames);
+    let (g, fw, fh) = foveated_geometry(sw, sh, budget);
+    let mut rng = Rng(splitmix(spec.seed ^ index.wrapping_mul(0x5851_f42d_4c95_7f2d)));
+    let target = match spec.task {
+        PolicyTask::Tracking => match pick_target(&truth.frames[0], sw, sh, &mut rng) {
+            Some(id) => Some(id),
+            None => return Ok(Vec::new()),
+        },
+        PolicyTask::Text => None,
+    };
+
+    let mut buf = Vec::new();
+    let mut first_map = OwnedFeatureMap::default();
+    let mut saliency = Vec::with_capacity(n_frames);
+    for n in 0..n_frames {
+        render(&scene, start + n as u64, PixelRect::new(0, 0, sw, sh), fw, fh, &mut buf);
+        let mut frame = SaliencyFrame::default();
+        detector
+            .detect(&frame_view(&buf, fw, fh), &mut frame.detections)
+            .map_err(|e| format!("detector: {e}"))?;
+        let map = detector.feature_map().ok_or("the detector exports no stride-8 feature map")?;
+        detection_features(&map, &frame.detections, &mut frame.global);
+        if n == 0 {
+            first_map = OwnedFeatureMap::of(&map);
+        }
+        saliency.push(frame);
+    }
+    let channels = first_map.channels;
+    let shape = TokenShape {
+        max_objects: spec.max_objects,
+        history: spec.history as usize,
+        horizon: spec.horizon as usize,
+        roi_dim: encoder.dim(),
+        global_dim: roi_align_len(channels),
+    };
+    let mut builder = TokenBuilder::new(shape);
+    condition(&mut builder, &first_map, target.and_then(|id| truth.find(0, id)), &g);
+    let mut tracker =
+        Tracker::new(TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() });
+    let image = (fw as f32, fh as f32);
+    let mut planned: BTreeMap<u64, Window> = BTreeMap::new();
+    let mut current = g.centre();
+    let mut read: HashSet<u32> = HashSet::new();
+    let mut roi_buf = Vec::new();
+    let mut samples = Vec::new();
+    let mut tokens = TokenBatch::default();
+    let (mut target_v, mut mask_v) = (Vec::new(), Vec::new());
+    for (n, frame) in saliency.iter().enumerate() {
+        let seq = start + n as u64;
+        if let Some(w) = planned.remove(&seq) {
+            current = w;
+        }
+        planned.retain(|s, _| *s > seq);
+        read.extend(patches_read(&truth, n, &current, spec.text_min_height_px));
+        tracker.update(seq, &frame.detections);
+        observe(
+            &mut builder,
+            encoder,
+            &scene,
+            seq,
+            tracker.tracks(),
+            frame,
+            &current,
+            &g,
+            &mut roi_buf,
+        )
+        .map_err(|e| format!("ROI encoder: {e}"))?;
+        let replan = n % spec.replan_interval as usize == 0;
+        let sample = n % spec.sample_every as usize == 0;
+        if !replan && !sample {
+            continue;
+        }
+        builder.build(seq, tracker.tracks(), image, &mut tokens);
+        let slots: Vec<_> = tokens
+            .ids
+            .iter()
+            .filter_map(|id| tracker.tracks().iter().find(|t| t.id == *id))
+            .collect();
+        let windows: Vec<Vec<Window>> = slots
+            .iter()
+            .map(|t| {
+                (1..=spec.horizon)
+                    .map(|k| {
+                        let (cx, cy) = g.to_sensor(&t.predicted(k)).centre();
+                        g.window_at(cx, cy)
+                    })
+                    .collect()
+            })
+            .collect();
+        targets(
+            &truth,
+            n,
+            &windows,
+            target,
+            &read,
+            spec.text_min_height_px,
+            spec.max_objects,
+            &mut target_v,
+            &mut mask_v,
+        );
+        if sample && !slots.is_empty() && mask_v.iter().any(|m| *m > 0.0) {
+            samples.push(PolicySample {
+                tokens: tokens.clone(),
+                target: target_v.clone(),
+                target_mask: mask_v.clone(),
+            });
+        }
+        if replan && !slots.is_empty() {
+            let explore = rng.next() < spec.explore;
+            let random = rng.below(slots.len());
+            let first = seq + u64::from(spec.control_delay);
+            planned.retain(|s, _| *s < first);
+            let mut previous = random;
+            for k in 0..spec.horizon as usize {
+                let slot = if explore {
+                    random
+                } else {
+                    let row = &target_v[k * spec.max_objects..k * spec.max_objects + slots.len()];
+                    row.iter().position(|v| *v > 0.0).unwrap_or(previous)
+                };
+                previous = slot;
+                let s = seq + 1 + k as u64;
+                if s >= first {
+                    planned.insert(s, windows[slot][k]);
+                }
+            }
+        }
+    }
+    Ok(samples)
+}

@@ -1,0 +1,170 @@
+//! Per-object visual features: RoIAlign on the detector's stride-8 map (global features) and
+//! the crop of an object out of an RGB frame, resized for the ROI encoder (MobileNetV3-Small).
+
+use crate::detector::{FeatureMap, FrameFormat, FrameView};
+use crate::geometry::BBox;
+
+/// RoIAlign bins per side (the output is `channels × BINS × BINS`).
+pub const ROI_ALIGN_BINS: usize = 2;
+/// Bilinear samples per bin side (Mask R-CNN's sampling ratio).
+const SAMPLES: usize = 2;
+
+/// Length of [`roi_align`]'s output for a map of `channels` channels.
+pub fn roi_align_len(channels: usize) -> usize {
+    channels * ROI_ALIGN_BINS * ROI_ALIGN_BINS
+}
+
+fn bilinear(plane: &[f32], h: usize, w: usize, y: f32, x: f32) -> f32 {
+    // Mask R-CNN's convention: samples beyond one cell outside the map contribute nothing.
+    if y < -1.0 || y > h as f32 || x < -1.0 || x > w as f32 {
+        return 0.0;
+    }
+    let (y, x) = (y.max(0.0), x.max(0.0));
+    let (y0, x0) = ((y as usize).min(h - 1), (x as usize).min(w - 1));
+    let (y1, x1) = ((y0 + 1).min(h - 1), (x0 + 1).min(w - 1));
+    let (ly, lx) = (
+        if y0 >= h - 1 { 0.0 } else { y - y0 as f32 },
+        if x0 >= w - 1 { 0.0 } else { x - x0 as f32 },
+    );
+    let (hy, hx) = (1.0 - ly, 1.0 - lx);
+    hy * hx * plane[y0 * w + x0]
+        + hy * lx * plane[y0 * w + x1]
+        + ly * hx * plane[y1 * w + x0]
+        + ly * lx * plane[y1 * w + x1]
+}
+
+/// RoIAlign (aligned, 2 × 2 bins, 2 × 2 bilinear samples per bin, averaged) of `bbox` (pixels
+/// of the frame the detector ran on) on `map`, written to `out` as `channel * 4 + bin`.
+/// `out` must hold [`roi_align_len`]`(map.channels)` values.
+pub fn roi_align(map: &FeatureMap<'_>, bbox: &BBox, out: &mut [f32]) {
+    let (c, h, w) = (map.channels, map.height, map.width);
+    let n = roi_align_len(c);
+    out[..n].fill(0.0);
+    if h == 0 || w == 0 || map.data.len() < c * h * w {
+        return;
+    }
+    let (ix1, iy1) = map.letterbox.to_input(bbox.x1, bbox.y1);
+    let (ix2, iy2) = map.letterbox.to_input(bbox.x2, bbox.y2);
+    // Feature coordinates, half-pixel aligned.
+    let (x1, y1) = (ix1 / map.stride - 0.5, iy1 / map.stride - 0.5);
+    let (x2, y2) = (ix2 / map.stride - 0.5, iy2 / map.stride - 0.5);
+    let (bw, bh) =
+        ((x2 - x1).max(1e-3) / ROI_ALIGN_BINS as f32, (y2 - y1).max(1e-3) / ROI_ALIGN_BINS as f32);
+    let norm = 1.0 / (SAMPLES * SAMPLES) as f32;
+    for ch in 0..c {
+        let plane = &map.data[ch * h * w..(ch + 1) * h * w];
+        for by in 0..ROI_ALIGN_BINS {
+            for bx in 0..ROI_ALIGN_BINS {
+                let mut acc = 0.0;
+                for sy in 0..SAMPLES {
+                    let y = y1 + bh * (by as f32 + (sy as f32 + 0.5) / SAMPLES as f32);
+                    for sx in 0..SAMPLES {
+                        let x = x1 + bw * (bx as f32 + (sx as f32 + 0.5) / SAMPLES as f32);
+                        acc += bilinear(plane, h, w, y, x);
+                    }
+                }
+                out[ch * ROI_ALIGN_BINS * ROI_ALIGN_BINS + by * ROI_ALIGN_BINS + bx] = acc * norm;
+            }
+        }
+    }
+}
+
+/// Crops `rect` (pixels of `frame`) and resizes it bilinearly to `size × size`, written to
+/// `out` as planar RGB (`3 × size × size`, values 0–255) — the ROI encoder's input. Grey
+/// frames are replicated to three planes. Parts of `rect` outside the frame repeat the edge.
+pub fn crop_resized(frame: &FrameView<'_>, rect: &BBox, size: usize, out: &mut [f32]) {
+    let (fw, fh) = (frame.width as usize, frame.height as usize);
+    let bpp = match frame.format {
+        FrameFormat::Rgb24 => 3,
+        FrameFormat::Grey8 => 1,
+    };
+    let plane = size * size;
+    out[..3 * plane].fill(0.0);
+    if fw == 0 || fh == 0 || frame.data.len() < (fh - 1) * frame.stride + fw * bpp {
+        return;
+    }
+    let sx = rect.width().max(1e-3) / size as f32;
+    let sy = rect.height().max(1e-3) / size as f32;
+    let px = |x: usize, y: usize, c: usize| -> f32 {
+        let o = y * frame.stride + x * bpp + if bpp == 3 { c } else { 0 };
+        f32::from(frame.data[o])
+    };
+    for oy in 0..size {
+        let y = (rect.y1 + (oy as f32 + 0.5) * sy - 0.5).clamp(0.0, (fh - 1) as f32);
+        let y0 = y as usize;
+        let y1 = (y0 + 1).min(fh - 1);
+        let ly = y - y0 as f32;
+        for ox in 0..size {
+            let x = (rect.x1 + (ox as f32 + 0.5) * sx - 0.5).clamp(0.0, (fw - 1) as f32);
+            let x0 = x as usize;
+            let x1 = (x0 + 1).min(fw - 1);
+            let lx = x - x0 as f32;
+            for c in 0..3 {
+                let top = px(x0, y0, c) * (1.0 - lx) + px(x1, y0, c) * lx;
+                let bottom = px(x0, y1, c) * (1.0 - lx) + px(x1, y1, c) * lx;
+                out[c * plane + oy * size + ox] = top * (1.0 - ly) + bottom * ly;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detector::Letterbox;
+
+    #[test]
+    fn roi_align_of_a_constant_map_is_that_constant_and_of_a_ramp_its_mean() {
+        let (c, h, w) = (2, 6, 8);
+        let mut data = vec![0.0f32; c * h * w];
+        for y in 0..h {
+            for x in 0..w {
+                data[y * w + x] = 3.0;
+                data[h * w + y * w + x] = x as f32;
+            }
+        }
+        let map = FeatureMap {
+            data: &data,
+            channels: c,
+            height: h,
+            width: w,
+            stride: 8.0,
+            letterbox: Letterbox { scale: 1.0, pad_x: 0.0, pad_y: 0.0 },
+        };
+        let mut out = vec![0.0; roi_align_len(c)];
+        // Cells 2..6 in x (pixels 16..48), 1..3 in y.
+        roi_align(&map, &BBox::new(16.0, 8.0, 48.0, 24.0), &mut out);
+        assert!(out[..4].iter().all(|v| (v - 3.0).abs() < 1e-6), "{out:?}");
+        // Ramp: the left bins average x over 1.5..3.5 → 2.5 and 4.5 on the right.
+        assert!((out[4] - 2.5).abs() < 1e-5 && (out[5] - 4.5).abs() < 1e-5, "{out:?}");
+        assert_eq!(out[4], out[6]);
+    }
+
+    #[test]
+    fn crop_resized_reproduces_a_flat_patch_and_a_gradient() {
+        let (w, h) = (20usize, 10usize);
+        let mut data = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                let o = (y * w + x) * 3;
+                data[o] = (x * 10) as u8;
+                data[o + 1] = 50;
+                data[o + 2] = (y * 20) as u8;
+            }
+        }
+        let f = FrameView {
+            data: &data,
+            width: w as u32,
+            height: h as u32,
+            stride: w * 3,
+            format: FrameFormat::Rgb24,
+        };
+        let mut out = vec![0.0; 3 * 4 * 4];
+        crop_resized(&f, &BBox::new(4.0, 2.0, 12.0, 6.0), 4, &mut out);
+        // Green is flat; red grows with x by 20 per output pixel (2 input pixels).
+        assert!(out[16..32].iter().all(|v| (v - 50.0).abs() < 1e-4));
+        assert!((out[0] - 45.0).abs() < 1e-3 && (out[1] - 65.0).abs() < 1e-3, "{:?}", &out[..4]);
+        // Blue grows with y by 20 per output row.
+        assert!((out[32] - 40.0).abs() < 1e-3 && (out[36] - 60.0).abs() < 1e-3);
+    }
+}

@@ -1,0 +1,329 @@
+//! Object tokens for the learned policy: per-track memories of visual features over the last
+//! `T_o` frames, and the fixed-shape arrays the Set Transformer takes (`docs/policy.md`).
+
+use std::collections::{HashMap, VecDeque};
+
+use crate::detection::Detection;
+use crate::geometry::BBox;
+use crate::tracker::Track;
+
+/// Values per frame of a detection box: centre x, centre y, width, height (fractions of the
+/// detector's image) and 1 when detected in that frame (0: gap-filled or absent).
+pub const DET_DIM: usize = 5;
+/// Values per frame of a motion-predicted box: centre x, centre y, width, height.
+pub const MOTION_DIM: usize = 4;
+/// Tracks not matched for more than this many frames get no token.
+pub const MAX_TOKEN_GAP: u32 = 2;
+
+/// The shapes the policy model was exported with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TokenShape {
+    /// Object slots (25).
+    pub max_objects: usize,
+    /// Frames of history, T_o.
+    pub history: usize,
+    /// Frames planned, T_p.
+    pub horizon: usize,
+    /// ROI encoder features per frame (MobileNetV3-Small: 576), without the presence flag.
+    pub roi_dim: usize,
+    /// RoIAlign features per frame (64 channels × 2 × 2), without the presence flag.
+    pub global_dim: usize,
+}
+
+impl TokenShape {
+    /// `roi`: `N × T_o × (roi_dim + 1)`.
+    pub fn roi_len(&self) -> usize {
+        self.max_objects * self.history * (self.roi_dim + 1)
+    }
+    /// `global`: `N × T_o × (global_dim + 1)`.
+    pub fn global_len(&self) -> usize {
+        self.max_objects * self.history * (self.global_dim + 1)
+    }
+    /// `det`: `N × T_o × 5`.
+    pub fn det_len(&self) -> usize {
+        self.max_objects * self.history * DET_DIM
+    }
+    /// `motion`: `N × T_p × 4`.
+    pub fn motion_len(&self) -> usize {
+        self.max_objects * self.horizon * MOTION_DIM
+    }
+    /// `cond`: global features, box (4), flag (1).
+    pub fn cond_len(&self) -> usize {
+        self.global_dim + 5
+    }
+}
+
+/// One planning step's model inputs (flat, row-major, batch of one) and the track in each slot.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TokenBatch {
+    /// ROI encoder features per slot and frame, last value 1 where the object was in the ROI.
+    pub roi: Vec<f32>,
+    /// RoIAlign features per slot and frame, last value 1 where the object was detected.
+    pub global: Vec<f32>,
+    /// Detection (or gap-filled) boxes per slot and frame.
+    pub det: Vec<f32>,
+    /// Predicted boxes per slot for each of the next T_p frames.
+    pub motion: Vec<f32>,
+    /// 1 for a slot holding a track, 0 for padding.
+    pub mask: Vec<f32>,
+    /// The conditioning token's inputs (zeros and flag 0 when unconditioned).
+    pub cond: Vec<f32>,
+    /// Track id of each used slot, in slot order.
+    pub ids: Vec<u64>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct FrameFeatures {
+    frame: u64,
+    roi: Option<Vec<f32>>,
+    global: Option<Vec<f32>>,
+}
+
+/// Remembers each track's visual features over the last `T_o` frames and builds tokens.
+/// Pure: frames are numbers, features are passed in.
+#[derive(Debug, Clone)]
+pub struct TokenBuilder {
+    shape: TokenShape,
+    memory: HashMap<u64, VecDeque<FrameFeatures>>,
+    cond: Vec<f32>,
+}
+
+fn normalised(b: &BBox, w: f32, h: f32) -> [f32; 4] {
+    let (cx, cy) = b.centre();
+    [cx / w, cy / h, b.width() / w, b.height() / h]
+}
+
+impl TokenBuilder {
+    /// An empty builder for models of `shape`.
+    pub fn new(shape: TokenShape) -> Self {
+        Self { shape, memory: HashMap::new(), cond: vec![0.0; shape.cond_len()] }
+    }
+
+    /// The shapes.
+    pub fn shape(&self) -> TokenShape {
+        self.shape
+    }
+
+    fn entry(&mut self, id: u64, frame: u64) -> &mut FrameFeatures {
+        let keep = self.shape.history as u64;
+        let q = self.memory.entry(id).or_default();
+        // Observations may arrive out of order (the daemon sees an ROI frame before the
+        // detections of an older frame): keep the queue sorted, one entry per frame, and only
+        // the frames within `T_o` of the newest.
+        let at = match q.binary_search_by_key(&frame, |f| f.frame) {
+            Ok(i) => i,
+            Err(i) => {
+                q.insert(i, FrameFeatures { frame, ..FrameFeatures::default() });
+                i
+            }
+        };
+        let newest = q.back().map_or(frame, |f| f.frame);
+        let stale = q.iter().take_while(|f| f.frame + keep <= newest).count();
+        q.drain(..stale.min(at));
+        let at = at - stale.min(at);
+        &mut q[at]
+    }
+
+    /// Records the RoIAlign features of the detections of `frame` for the tracks they were
+    /// matched to (`tracks` just updated with `detections`; `global` holds `global_dim` values
+    /// per detection, in detection order), and forgets tracks that are gone.
+    pub fn observe_detections(
+        &mut self,
+        frame: u64,
+        tracks: &[Track],
+        detections: &[Detection],
+        global: &[f32],
+    ) {
+        let g = self.shape.global_dim;
+        self.memory.retain(|id, _| tracks.iter().any(|t| t.id == *id));
+        for t in tracks.iter().filter(|t| t.time_since_update == 0) {
+            let last = t.last_detection();
+            let matched = detections.iter().position(|d| d.bbox == last).or_else(|| {
+                detections
+                    .iter()
+                    .enumerate()
+                    .map(|(i, d)| (i, d.bbox.iou(&last)))
+                    .filter(|(_, iou)| *iou >= 0.5)
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(i, _)| i)
+            });
+            if let Some(i) = matched
+                && global.len() >= (i + 1) * g
+            {
+                let v = global[i * g..(i + 1) * g].to_vec();
+                self.entry(t.id, frame).global = Some(v);
+            }
+        }
+    }
+
+    /// Records the ROI encoder's features of track `id`'s crop in frame `frame`.
+    pub fn observe_roi(&mut self, frame: u64, id: u64, features: &[f32]) {
+        let r = self.shape.roi_dim;
+        if features.len() >= r {
+            let v = features[..r].to_vec();
+            self.entry(id, frame).roi = Some(v);
+        }
+    }
+
+    /// Sets the conditioning token: the target's RoIAlign features at its initial location and
+    /// its box (pixels of the detector's image of size `image`), or none.
+    pub fn set_condition(&mut self, target: Option<(&[f32], BBox)>, image: (f32, f32)) {
+        self.cond.fill(0.0);
+        if let Some((features, b)) = target {
+            let g = self.shape.global_dim;
+            let n = features.len().min(g);
+            self.cond[..n].copy_from_slice(&features[..n]);
+            self.cond[g..g + 4].copy_from_slice(&normalised(&b, image.0, image.1));
+            self.cond[g + 4] = 1.0;
+        }
+    }
+
+    /// The tracks that get a slot at planning time, in slot order: matched within the last
+    /// [`MAX_TOKEN_GAP`] frames, longest-tracked first (then by id), at most `max_objects`.
+    pub fn slots<'a>(&self, tracks: &'a [Track]) -> Vec<&'a Track> {
+        let mut live: Vec<&Track> =
+            tracks.iter().filter(|t| t.time_since_update <= MAX_TOKEN_GAP).collect();
+        live.sort_by(|a, b| b.hits.cmp(&a.hits).then(a.id.cmp(&b.id)));
+        live.truncate(self.shape.max_objects);
+        live
+    }
+
+    /// Fills `out` with the tokens of `tracks` at `frame` (the newest tracker update); boxes
+    /// are normalised by `image` (the detector's image size in pixels).
+    pub fn build(&self, frame: u64, tracks: &[Track], image: (f32, f32), out: &mut TokenBatch) {
+        let s = self.shape;
+        let (r1, g1) = (s.roi_dim + 1, s.global_dim + 1);
+        out.roi.clear();
+        out.roi.resize(s.roi_len(), 0.0);
+        out.global.clear();
+        out.global.resize(s.global_len(), 0.0);
+        out.det.clear();
+        out.det.resize(s.det_len(), 0.0);
+        out.motion.clear();
+        out.motion.resize(s.motion_len(), 0.0);
+        out.mask.clear();
+        out.mask.resize(s.max_objects, 0.0);
+        out.cond.clone_from(&self.cond);
+        out.ids.clear();
+        let first = (frame + 1).saturating_sub(s.history as u64);
+        for (slot, t) in self.slots(tracks).into_iter().enumerate() {
+            out.ids.push(t.id);
+            out.mask[slot] = 1.0;
+            for h in t.history() {
+                if h.frame < first || h.frame > frame {
+                    continue;
+                }
+                let ti = (h.frame - first) as usize;
+                let o = (slot * s.history + ti) * DET_DIM;
+                out.det[o..o + 4].copy_from_slice(&normalised(&h.bbox, image.0, image.1));
+                out.det[o + 4] = if h.detected { 1.0 } else { 0.0 };
+            }
+            if let Some(q) = self.memory.get(&t.id) {
+                for f in q.iter().filter(|f| f.frame >= first && f.frame <= frame) {
+                    let ti = (f.frame - first) as usize;
+                    if let Some(v) = &f.roi {
+                        let o = (slot * s.history + ti) * r1;
+                        out.roi[o..o + s.roi_dim].copy_from_slice(v);
+                        out.roi[o + s.roi_dim] = 1.0;
+                    }
+                    if let Some(v) = &f.global {
+                        let o = (slot * s.history + ti) * g1;
+                        out.global[o..o + s.global_dim].copy_from_slice(v);
+                        out.global[o + s.global_dim] = 1.0;
+                    }
+                }
+            }
+            for k in 0..s.horizon {
+                let b = t.predicted(k as u32 + 1);
+                let o = (slot * s.horizon + k) * MOTION_DIM;
+                out.motion[o..o + 4].copy_from_slice(&normalised(&b, image.0, image.1));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracker::{Tracker, TrackerConfig};
+
+    const SHAPE: TokenShape =
+        TokenShape { max_objects: 3, history: 4, horizon: 2, roi_dim: 2, global_dim: 3 };
+
+    #[test]
+    fn tokens_carry_features_boxes_and_masks() {
+        let mut tracker = Tracker::new(TrackerConfig { min_hits: 1, ..TrackerConfig::default() });
+        let mut b = TokenBuilder::new(SHAPE);
+        for f in 0..6u64 {
+            let dets = vec![
+                Detection::new(BBox::from_xywh(10.0 + f as f32, 10.0, 10.0, 10.0), 1, 0.9),
+                Detection::new(BBox::from_xywh(50.0, 50.0, 20.0, 10.0), 3, 0.8),
+            ];
+            tracker.update(f, &dets);
+            let feats = [f as f32, 1.0, 2.0, 100.0 + f as f32, 1.0, 2.0];
+            b.observe_detections(f, tracker.tracks(), &dets, &feats);
+            if f == 4 {
+                b.observe_roi(f, 2, &[7.0, 8.0]);
+            }
+        }
+        let mut out = TokenBatch::default();
+        b.build(5, tracker.tracks(), (100.0, 100.0), &mut out);
+        assert_eq!(out.ids, vec![1, 2]);
+        assert_eq!(out.mask, vec![1.0, 1.0, 0.0]);
+        // Slot 0, frames 2..=5: global feature 0 is the frame number, flag 1.
+        let g: Vec<f32> = (0..4).map(|t| out.global[t * 4]).collect();
+        assert_eq!(g, vec![2.0, 3.0, 4.0, 5.0]);
+        assert!((0..4).all(|t| out.global[t * 4 + 3] == 1.0));
+        // ROI features only for track 2 at frame 4 (t = 2).
+        let o = (4 + 2) * 3;
+        assert_eq!(&out.roi[o..o + 3], &[7.0, 8.0, 1.0]);
+        assert_eq!(out.roi.iter().filter(|v| **v == 1.0).count(), 1);
+        // Detection box of slot 1 at the newest frame, normalised, detected.
+        let o = (4 + 3) * DET_DIM;
+        assert_eq!(&out.det[o..o + 5], &[0.6, 0.55, 0.2, 0.1, 1.0]);
+        // Padding slot is all zeros; no condition.
+        assert!(out.det[2 * 4 * DET_DIM..].iter().all(|v| *v == 0.0));
+        assert!(out.cond.iter().all(|v| *v == 0.0));
+        b.set_condition(
+            Some((&[1.0, 2.0, 3.0], BBox::from_xywh(0.0, 0.0, 10.0, 20.0))),
+            (100.0, 100.0),
+        );
+        b.build(5, tracker.tracks(), (100.0, 100.0), &mut out);
+        assert_eq!(out.cond, vec![1.0, 2.0, 3.0, 0.05, 0.1, 0.1, 0.2, 1.0]);
+    }
+
+    #[test]
+    fn out_of_order_observations_keep_one_entry_per_frame_within_the_history() {
+        let mut b = TokenBuilder::new(SHAPE);
+        // An ROI frame (7) arrives before the detections of frames 5 and 6.
+        b.observe_roi(7, 1, &[7.0, 7.0]);
+        b.observe_roi(5, 1, &[5.0, 5.0]);
+        b.observe_roi(6, 1, &[6.0, 6.0]);
+        b.observe_roi(6, 1, &[6.5, 6.5]);
+        let q = &b.memory[&1];
+        let frames: Vec<u64> = q.iter().map(|f| f.frame).collect();
+        assert_eq!(frames, vec![5, 6, 7]);
+        assert_eq!(q[1].roi.as_deref(), Some(&[6.5, 6.5][..]));
+        // Frame 9 pushes out everything older than 9 - T_o + 1 = 6.
+        b.observe_roi(9, 1, &[9.0, 9.0]);
+        let frames: Vec<u64> = b.memory[&1].iter().map(|f| f.frame).collect();
+        assert_eq!(frames, vec![6, 7, 9]);
+    }
+
+    #[test]
+    fn at_most_max_objects_longest_tracked_first() {
+        let mut tracker = Tracker::new(TrackerConfig { min_hits: 1, ..TrackerConfig::default() });
+        for f in 0..3u64 {
+            let mut dets: Vec<Detection> = (0..3)
+                .map(|i| Detection::new(BBox::from_xywh(i as f32 * 40.0, 0.0, 10.0, 10.0), 1, 0.9))
+                .collect();
+            if f == 2 {
+                dets.push(Detection::new(BBox::from_xywh(200.0, 0.0, 10.0, 10.0), 1, 0.9));
+            }
+            tracker.update(f, &dets);
+        }
+        let b = TokenBuilder::new(SHAPE);
+        let ids: Vec<u64> = b.slots(tracker.tracks()).iter().map(|t| t.id).collect();
+        assert_eq!(ids, vec![1, 2, 3]);
+    }
+}
