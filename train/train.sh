@@ -6,6 +6,8 @@
 #   train/train.sh detector        # YOLO-11n detect (ball, player, referee, text)
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
+#   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
+#   SCENES=8 TRACKING_ITERS=300 TEXT_ITERS=300 train/train.sh policy   # a quick smoke run
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
@@ -42,8 +44,26 @@ case "$what" in
       --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector" ${RESUME:+--resume}
     ;;
+  policy)
+    # 1. The ROI encoder (MobileNetV3-Small) on object crops; 2. the policies' data sets,
+    # made with that encoder through tract; 3. the two Set Transformers (paper A.4 settings).
+    out="$root/models/policy"
+    "$root/target/release/fovea" dataset crops --out "$here/data/crops" --count "${CROPS:-6000}"
+    cd "$here/policy"
+    "$here/.venv/bin/python" encoder.py --data "$here/data/crops" --epochs "${ENCODER_EPOCHS:-6}" --out "$out"
+    cd "$root"
+    for task in tracking text; do
+      "$root/target/release/fovea" dataset policy --task "$task" --out "$here/data/policy-$task" \
+        --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 --roi-encoder "$out/fovea-mobilenetv3-small-roi96.onnx"
+    done
+    cd "$here/policy"
+    "$here/.venv/bin/python" train_policy.py --task tracking --data "$here/data/policy-tracking" \
+      --iters "${TRACKING_ITERS:-3000}" --out "$out"
+    "$here/.venv/bin/python" train_policy.py --task text --data "$here/data/policy-text" \
+      --iters "${TEXT_ITERS:-5000}" --out "$out"
+    ;;
   *)
-    echo "usage: train/train.sh detector|detector-obb" >&2
+    echo "usage: train/train.sh detector|detector-obb|policy" >&2
     exit 2
     ;;
 esac

@@ -1,0 +1,114 @@
+"""The Set Transformer scanpath policy of the paper's A.4, as fovea builds its tokens
+(`docs/policy.md`).
+
+Per object and frame: ROI-encoder features (+ presence flag), RoIAlign global features
+(+ presence flag), the detection box (+ detected flag); per object and planned frame: the
+motion-predicted box. Two 1D CNNs (separate weights) aggregate the visual streams over T_o
+frames to 64-d each; two MLPs project the concatenated box streams to 32-d each; each part
+has its own LayerNorm; the 192-d concatenation is projected to 128-d. An optional
+conditioning token (target's global features at its initial box, the box, a flag) joins the
+set. A standard 2-layer Transformer encoder (4 heads, 256-d feed-forward, post-norm, ReLU)
+with attention masking over padded slots; only object tokens go through the MLP head, which
+gives one logit per planned frame.
+
+Attention is written out with matrix products (no fused kernels) so that the ONNX graph is
+plain and runs the same in tract.
+"""
+import math
+
+import torch
+import torch.nn as nn
+
+NEG = -1.0e4
+
+
+class TemporalCNN(nn.Module):
+    """[B, N, T, D] -> [B, N, 64]: a 1D CNN over time (a pointwise convolution that brings the
+    D features per frame down to 64, then a kernel-3 convolution across frames), then the mean
+    over time. The pointwise first layer keeps the 577-d ROI stream cheap to train on a CPU."""
+
+    def __init__(self, d_in: int, d_out: int = 64):
+        super().__init__()
+        self.c1 = nn.Conv1d(d_in, d_out, kernel_size=1)
+        self.c2 = nn.Conv1d(d_out, d_out, kernel_size=3, padding=1)
+
+    def forward(self, x):
+        b, n, t, d = x.shape
+        y = x.reshape(b * n, t, d).transpose(1, 2)
+        y = torch.relu(self.c1(y))
+        y = torch.relu(self.c2(y))
+        return y.mean(dim=2).reshape(b, n, -1)
+
+
+class BoxMLP(nn.Module):
+    """[B, N, T, D] concatenated over time -> [B, N, 32]."""
+
+    def __init__(self, d_in: int, d_out: int = 32):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(d_in, 64), nn.ReLU(), nn.Linear(64, d_out))
+
+    def forward(self, x):
+        b, n = x.shape[:2]
+        return self.net(x.reshape(b, n, -1))
+
+
+class EncoderLayer(nn.Module):
+    """Post-norm Transformer encoder layer (as torch.nn.TransformerEncoderLayer's default)."""
+
+    def __init__(self, d: int = 128, heads: int = 4, ff: int = 256, dropout: float = 0.1):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(d, 3 * d)
+        self.out = nn.Linear(d, d)
+        self.ff1 = nn.Linear(d, ff)
+        self.ff2 = nn.Linear(ff, d)
+        self.n1 = nn.LayerNorm(d)
+        self.n2 = nn.LayerNorm(d)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x, key_bias):
+        b, s, d = x.shape
+        h = self.heads
+        qkv = self.qkv(x).reshape(b, s, 3, h, d // h).permute(2, 0, 3, 1, 4)
+        q, k, v = qkv[0], qkv[1], qkv[2]
+        att = torch.matmul(q, k.transpose(-1, -2)) / math.sqrt(d // h) + key_bias
+        att = self.drop(torch.softmax(att, dim=-1))
+        y = torch.matmul(att, v).transpose(1, 2).reshape(b, s, d)
+        x = self.n1(x + self.drop(self.out(y)))
+        y = self.ff2(self.drop(torch.relu(self.ff1(x))))
+        return self.n2(x + self.drop(y))
+
+
+class SetTransformerPolicy(nn.Module):
+    def __init__(self, roi_dim: int, global_dim: int, history: int, horizon: int,
+                 d: int = 128, layers: int = 2, heads: int = 4, ff: int = 256):
+        super().__init__()
+        self.roi_cnn = TemporalCNN(roi_dim + 1)
+        self.global_cnn = TemporalCNN(global_dim + 1)
+        self.det_mlp = BoxMLP(history * 5)
+        self.motion_mlp = BoxMLP(horizon * 4)
+        self.ln_roi = nn.LayerNorm(64)
+        self.ln_global = nn.LayerNorm(64)
+        self.ln_det = nn.LayerNorm(32)
+        self.ln_motion = nn.LayerNorm(32)
+        self.proj = nn.Linear(192, d)
+        self.cond = nn.Sequential(nn.Linear(global_dim + 5, d), nn.ReLU(), nn.Linear(d, d))
+        self.layers = nn.ModuleList([EncoderLayer(d, heads, ff) for _ in range(layers)])
+        self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, horizon))
+
+    def forward(self, roi, glob, det, motion, mask, cond):
+        tokens = torch.cat([
+            self.ln_roi(self.roi_cnn(roi)),
+            self.ln_global(self.global_cnn(glob)),
+            self.ln_det(self.det_mlp(det)),
+            self.ln_motion(self.motion_mlp(motion)),
+        ], dim=-1)
+        tokens = self.proj(tokens)
+        x = torch.cat([self.cond(cond).unsqueeze(1), tokens], dim=1)
+        valid = torch.cat([torch.ones_like(mask[:, :1]), mask], dim=1)
+        key_bias = ((1.0 - valid) * NEG).unsqueeze(1).unsqueeze(1)
+        for layer in self.layers:
+            x = layer(x, key_bias)
+        logits = self.head(x[:, 1:]).transpose(1, 2)
+        m = mask.unsqueeze(1)
+        return logits * m + (1.0 - m) * NEG
