@@ -23,21 +23,34 @@ NEG = -1.0e4
 
 
 class TemporalCNN(nn.Module):
-    """[B, N, T, D] -> [B, N, 64]: a 1D CNN over time (a pointwise convolution that brings the
-    D features per frame down to 64, then a kernel-3 convolution across frames), then the mean
-    over time. The pointwise first layer keeps the 577-d ROI stream cheap to train on a CPU."""
+    """[B, N, T, D] -> [B, N, 64]: a 1D CNN over time, then the mean over time.
+
+    Layer 1 is a pointwise convolution (D -> 64 per frame), layer 2 a kernel-3 convolution
+    across frames with zero padding (64 x 3 -> 64), each followed by ReLU. Both are written as
+    matrix products on the (frame-shifted) features, which is the same arithmetic as Conv1d
+    but several times faster on a CPU for T_o = 4 and exports to plain MatMul nodes.
+    """
 
     def __init__(self, d_in: int, d_out: int = 64):
         super().__init__()
-        self.c1 = nn.Conv1d(d_in, d_out, kernel_size=1)
-        self.c2 = nn.Conv1d(d_out, d_out, kernel_size=3, padding=1)
+        self.c1 = nn.Linear(d_in, d_out)
+        self.c2 = nn.Linear(3 * d_out, d_out)
 
     def forward(self, x):
-        b, n, t, d = x.shape
-        y = x.reshape(b * n, t, d).transpose(1, 2)
-        y = torch.relu(self.c1(y))
-        y = torch.relu(self.c2(y))
-        return y.mean(dim=2).reshape(b, n, -1)
+        if self.training:
+            # Frames without the object (presence flag 0) are all zeros, so layer 1 gives its
+            # bias there; computing it only on the present frames is the same arithmetic and
+            # saves most of the work on the sparse ROI stream. Export traces the dense path.
+            present = x[..., -1] > 0
+            y = self.c1.bias.expand(*x.shape[:-1], self.c1.out_features).clone()
+            y[present] = self.c1(x[present])
+            y = torch.relu(y)
+        else:
+            y = torch.relu(self.c1(x))
+        p = nn.functional.pad(y, (0, 0, 1, 1))
+        t = y.shape[2]
+        window = torch.cat([p[:, :, 0:t], p[:, :, 1:t + 1], p[:, :, 2:t + 2]], dim=-1)
+        return torch.relu(self.c2(window)).mean(dim=2)
 
 
 class BoxMLP(nn.Module):

@@ -101,10 +101,10 @@ def main():
         sched.step()
         if it % 100 == 0 or it == args.iters - 1:
             vl, vh = validate()
-            curve.append({"iter": it, "train_loss": float(loss), "train_hit": float(hits),
+            curve.append({"iter": it, "train_loss": loss.item(), "train_hit": hits.item(),
                           "val_loss": vl, "val_hit": vh, "lr": sched.get_last_lr()[0]})
             if it % 250 == 0 or it == args.iters - 1:
-                print(f"policy {args.task} iter {it + 1}/{args.iters}: loss {float(loss):.3f} "
+                print(f"policy {args.task} iter {it + 1}/{args.iters}: loss {loss.item():.3f} "
                       f"val loss {vl:.3f} val top-1 in target {vh:.3f} ({time.time() - started:.0f} s)",
                       flush=True)
     seconds = time.time() - started
