@@ -267,6 +267,10 @@ struct RawPolicy {
     saccade_classes: Vec<u32>,
     saccade_dwell: u32,
     oracle_target: String,
+    learned_model: Option<PathBuf>,
+    roi_encoder: PathBuf,
+    learned_decode: String,
+    learned_seed: u64,
 }
 
 impl Default for RawPolicy {
@@ -283,6 +287,10 @@ impl Default for RawPolicy {
             saccade_classes: vec![3],
             saccade_dwell: 2,
             oracle_target: "ball".into(),
+            learned_model: None,
+            roi_encoder: PathBuf::from("../models/policy/fovea-mobilenetv3-small-roi96.onnx"),
+            learned_decode: "argmax".into(),
+            learned_seed: 0,
         }
     }
 }
@@ -420,12 +428,47 @@ pub enum PolicyKind {
         /// `ball`, `referee` or `player:<id>`.
         target: OracleTarget,
     },
+    /// The learned Set Transformer policy over object tokens.
+    Learned(LearnedSettings),
+}
+
+/// How the learned policy reads its plan out of the logits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearnedDecode {
+    /// The most likely object per frame.
+    Argmax,
+    /// A seeded sample of each frame's softmax.
+    Sample {
+        /// Seed.
+        seed: u64,
+    },
+}
+
+/// `kind = "learned"`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedSettings {
+    /// The Set Transformer (ONNX), resolved against the configuration's folder.
+    pub model: PathBuf,
+    /// The ROI encoder (ONNX).
+    pub encoder: PathBuf,
+    /// Decoding.
+    pub decode: LearnedDecode,
+    /// The conditioning target's initial box (sensor pixels `[x, y, w, h]`), from
+    /// `policy.follow-box` or `--follow`; none: unconditioned (e.g. the text policy).
+    pub condition: Option<[f64; 4]>,
 }
 
 impl PolicyKind {
     /// Whether the policy plans from tracks (and so needs the detector).
     pub fn needs_detector(&self) -> bool {
-        matches!(self, Self::Largest | Self::Confident | Self::Saccade { .. } | Self::Follow { .. })
+        matches!(
+            self,
+            Self::Largest
+                | Self::Confident
+                | Self::Saccade { .. }
+                | Self::Follow { .. }
+                | Self::Learned(_)
+        )
     }
 }
 
@@ -649,7 +692,8 @@ impl DaemonConfig {
     }
 
     /// Switches the policy to following the object at `initial` (sensor pixels
-    /// `[x, y, width, height]`), as `fovead --follow` does.
+    /// `[x, y, width, height]`), as `fovead --follow` does; with `kind = "learned"` the box
+    /// becomes the learned policy's conditioning target instead.
     ///
     /// # Errors
     /// [`ConfigError`] when the box is degenerate or no detector is configured.
@@ -669,7 +713,11 @@ impl DaemonConfig {
                 "following needs detector.model and streams.mode = \"foveated\"",
             ));
         }
-        self.policy.kind = PolicyKind::Follow { initial };
+        // The learned policy keeps its network and takes the box as its conditioning token.
+        match &mut self.policy.kind {
+            PolicyKind::Learned(l) => l.condition = Some(initial),
+            kind => *kind = PolicyKind::Follow { initial },
+        }
         Ok(())
     }
 
@@ -1048,12 +1096,57 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
             };
             PolicyKind::Oracle { target }
         }
+        "learned" => {
+            let resolve = |p: &PathBuf| if p.is_relative() { base.join(p) } else { p.clone() };
+            let Some(model) = p.learned_model.as_ref().map(resolve) else {
+                return Err(ConfigError::key(
+                    file,
+                    "policy.learned-model",
+                    "required by kind = \"learned\": the policy ONNX file, e.g. ../models/policy/fovea-policy-tracking.onnx",
+                ));
+            };
+            let encoder = resolve(&p.roi_encoder);
+            for (key, path) in [("policy.learned-model", &model), ("policy.roi-encoder", &encoder)]
+            {
+                if !path.is_file() {
+                    return Err(ConfigError::key(
+                        file,
+                        key,
+                        format!(
+                            "{} does not exist (train it with train/train.sh policy)",
+                            path.display()
+                        ),
+                    ));
+                }
+            }
+            let decode = match p.learned_decode.as_str() {
+                "argmax" => LearnedDecode::Argmax,
+                "sample" => LearnedDecode::Sample { seed: p.learned_seed },
+                other => {
+                    return Err(ConfigError::key(
+                        file,
+                        "policy.learned-decode",
+                        format!("use argmax or sample, got {other:?}"),
+                    ));
+                }
+            };
+            if let Some(b) = p.follow_box
+                && !(b.iter().all(|v| v.is_finite()) && b[2] > 0.0 && b[3] > 0.0)
+            {
+                return Err(ConfigError::key(
+                    file,
+                    "policy.follow-box",
+                    format!("needs a positive width and height, got {b:?}"),
+                ));
+            }
+            PolicyKind::Learned(LearnedSettings { model, encoder, decode, condition: p.follow_box })
+        }
         other => {
             return Err(ConfigError::key(
                 file,
                 "policy.kind",
                 format!(
-                    "unknown policy {other:?}; use fixed, scripted, largest, confident, saccade, follow or oracle"
+                    "unknown policy {other:?}; use fixed, scripted, largest, confident, saccade, follow, oracle or learned"
                 ),
             ));
         }
@@ -1293,6 +1386,55 @@ mod tests {
     }
 
     #[test]
+    fn the_learned_policy_resolves_its_models_and_refuses_what_is_missing() {
+        let dir = tempfile::tempdir().unwrap();
+        for f in ["p.onnx", "e.onnx", "d.onnx"] {
+            std::fs::write(dir.path().join(f), b"x").unwrap();
+        }
+        let text = |extra: &str| {
+            format!(
+                "[policy]\nkind = \"learned\"\nroi-encoder = \"e.onnx\"\n{extra}\n[detector]\nmodel = \"d.onnx\"\n"
+            )
+        };
+        let c =
+            DaemonConfig::parse(&text("learned-model = \"p.onnx\""), "t.toml", dir.path()).unwrap();
+        let PolicyKind::Learned(l) = &c.policy.kind else { panic!("{:?}", c.policy.kind) };
+        assert_eq!(l.model, dir.path().join("p.onnx"));
+        assert_eq!(l.encoder, dir.path().join("e.onnx"));
+        assert_eq!((l.decode, l.condition), (LearnedDecode::Argmax, None));
+        // --follow conditions the learned policy instead of replacing it.
+        let mut c = c;
+        c.follow([10.0, 20.0, 30.0, 40.0]).unwrap();
+        let PolicyKind::Learned(l) = &c.policy.kind else { panic!("{:?}", c.policy.kind) };
+        assert_eq!(l.condition, Some([10.0, 20.0, 30.0, 40.0]));
+        let c = DaemonConfig::parse(
+            &text("learned-model = \"p.onnx\"\nlearned-decode = \"sample\"\nlearned-seed = 7"),
+            "t.toml",
+            dir.path(),
+        )
+        .unwrap();
+        let PolicyKind::Learned(l) = &c.policy.kind else { panic!() };
+        assert_eq!(l.decode, LearnedDecode::Sample { seed: 7 });
+        for (extra, key) in [
+            ("", "policy.learned-model"),
+            ("learned-model = \"missing.onnx\"", "policy.learned-model"),
+            ("learned-model = \"p.onnx\"\nlearned-decode = \"best\"", "policy.learned-decode"),
+            ("learned-model = \"p.onnx\"\nfollow-box = [0, 0, 0, 5]", "policy.follow-box"),
+        ] {
+            let e = DaemonConfig::parse(&text(extra), "t.toml", dir.path()).unwrap_err();
+            assert!(e.to_string().contains(key), "{extra}: {e}");
+        }
+        // The detector is required.
+        let e = DaemonConfig::parse(
+            "[policy]\nkind = \"learned\"\nlearned-model = \"p.onnx\"\nroi-encoder = \"e.onnx\"\n",
+            "t.toml",
+            dir.path(),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("detector"), "{e}");
+    }
+
+    #[test]
     fn the_200mp_profile_resolves() {
         let c = parse("[sensor]\nwidth = 16384\nheight = 12288\nfps = 10\n").unwrap();
         let s = c.streams.resolve(16384, 12288);
@@ -1330,7 +1472,7 @@ mod tests {
             ("[streams]\npixel-budget = 0.25\n", "streams.pixel-budget", "does not match"),
             ("[policy]\nhorizon = 300\n", "policy.horizon", "1..=256"),
             ("[policy]\nreplan-interval = 20\n", "policy.replan-interval", "so plans overlap"),
-            ("[policy]\nkind = \"learned\"\n", "policy.kind", "unknown policy"),
+            ("[policy]\nkind = \"magic\"\n", "policy.kind", "unknown policy"),
             ("[policy]\npath = [[0.5, 2.0]]\n", "policy.path", "[0, 1]"),
             ("[camera]\nname = \"bad name\"\n", "camera.name", "invalid camera name"),
             ("[services]\nmax-subscribers = 0\n", "services.max-subscribers", "1..=64"),

@@ -11,11 +11,12 @@ use std::time::Duration;
 use crossbeam_channel::{Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
 use fovea_perception::detector::{FrameFormat, FrameView, YoloDetector};
+use fovea_perception::learned::{roi_align, roi_align_len};
 use fovea_shm::wire::WireDetection;
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic};
 
 use crate::policy::DetectedFrame;
-use crate::shared::{Shared, Stage};
+use crate::shared::{Shared, Stage, frame_subscriber_when_ready};
 use crate::shutdown::Shutdown;
 
 const GREY: u32 = u32::from_le_bytes(*b"GREY");
@@ -35,6 +36,9 @@ pub struct InferenceStage {
     pub detector: YoloDetector,
     /// Results to the policy thread.
     pub results: Sender<DetectedFrame>,
+    /// Also send each detection's RoIAlign features on the stride-8 map (the learned policy's
+    /// global features).
+    pub features: bool,
     /// Shared state.
     pub shared: Arc<Shared>,
     /// Stop.
@@ -50,15 +54,16 @@ impl InferenceStage {
         let shm = Shm::new("fovead_inference", &self.shm)?;
         let publisher =
             shm.detections_publisher(&self.camera, Qos::perception(self.max_subscribers))?;
-        let ffov = loop {
-            match shm.frame_subscriber(&self.camera, Topic::Ffov) {
-                Ok(s) => break s,
-                Err(ShmError::NotFound { .. }) if !self.shutdown.is_requested() => {
-                    self.shared.beat(Stage::Inference, monotonic_ns());
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-                Err(e) => return Err(e),
-            }
+        let Some(ffov) = frame_subscriber_when_ready(
+            &shm,
+            &self.camera,
+            Topic::Ffov,
+            &self.shared,
+            Stage::Inference,
+            &self.shutdown,
+        )?
+        else {
+            return Ok(());
         };
         let mut dets = Vec::with_capacity(300);
         let mut warned = false;
@@ -122,10 +127,21 @@ impl InferenceStage {
                 }
                 m.count = n as u32;
             })?;
+            let mut global = Vec::new();
+            if self.features
+                && let Some(map) = self.detector.feature_map()
+            {
+                let n = roi_align_len(map.channels);
+                global.resize(n * dets.len(), 0.0);
+                for (i, d) in dets.iter().enumerate() {
+                    roi_align(&map, &d.bbox, &mut global[i * n..(i + 1) * n]);
+                }
+            }
             match self.results.try_send(DetectedFrame {
                 sequence,
                 driver_sequence,
                 detections: dets.clone(),
+                global,
             }) {
                 Ok(()) | Err(TrySendError::Full(_)) => {}
                 Err(TrySendError::Disconnected(_)) => break,

@@ -81,6 +81,67 @@ pub enum DaemonError {
         /// Why.
         reason: String,
     },
+    /// A learned-policy network could not be read or loaded.
+    #[error("learned policy {path}: {reason}")]
+    Policy {
+        /// Model file.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Loads the learned policy's two networks (one thread each: they run on the policy thread).
+fn load_learned(l: &config::LearnedSettings) -> Result<policy::LearnedParts, DaemonError> {
+    use fovea_perception::learned::{Decode, LearnedPolicy, RoiEncoder, SetTransformerNet};
+    let read = |p: &std::path::Path| {
+        std::fs::read(p).map_err(|e| DaemonError::Policy {
+            path: p.display().to_string(),
+            reason: e.to_string(),
+        })
+    };
+    let err = |p: &std::path::Path| {
+        let path = p.display().to_string();
+        move |e: fovea_perception::learned::LearnedError| DaemonError::Policy {
+            path,
+            reason: e.to_string(),
+        }
+    };
+    let net = SetTransformerNet::new(&read(&l.model)?, 1).map_err(err(&l.model))?;
+    let encoder = RoiEncoder::new(&read(&l.encoder)?, 1).map_err(err(&l.encoder))?;
+    let shape = net.shape();
+    if shape.roi_dim != encoder.dim() {
+        return Err(DaemonError::Policy {
+            path: l.model.display().to_string(),
+            reason: format!(
+                "expects {}-d ROI features; the encoder gives {}",
+                shape.roi_dim,
+                encoder.dim()
+            ),
+        });
+    }
+    let (nf, ef) = (net.facts(), encoder.facts());
+    tracing::info!(
+        model = %l.model.display(),
+        encoder = %l.encoder.display(),
+        objects = shape.max_objects,
+        history = shape.history,
+        horizon = shape.horizon,
+        parameters = nf.parameters + ef.parameters,
+        conditioned = l.condition.is_some(),
+        "learned policy loaded"
+    );
+    let decode = match l.decode {
+        config::LearnedDecode::Argmax => Decode::Argmax,
+        config::LearnedDecode::Sample { seed } => Decode::Sample { seed },
+    };
+    Ok(policy::LearnedParts {
+        policy: LearnedPolicy::new(net, decode),
+        encoder,
+        condition: l.condition.map(|b| {
+            fovea_perception::BBox::from_xywh(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32)
+        }),
+    })
 }
 
 /// Opens the configured sensor (the built-in mock device, or a USB device through libusb).
@@ -251,6 +312,18 @@ pub fn run_with(
         _ => None,
     };
 
+    let planner = match (&config.policy.kind, policy::make_policy(&config.policy, streams.fps)) {
+        (_, Some(p)) => policy::Planner::Heuristic(p),
+        (PolicyKind::Learned(l), None) => policy::Planner::Learned(Box::new(load_learned(l)?)),
+        (other, None) => {
+            return Err(DaemonError::Stage {
+                stage: "policy",
+                reason: format!("no planner for {other:?}"),
+            });
+        }
+    };
+    let features = matches!(config.policy.kind, PolicyKind::Learned(_));
+
     let shared = Arc::new(Shared::new());
     shared.set_running(Stage::Inference, detector.is_some());
     // The mock is the USB host code over an in-process device: name it as configured.
@@ -294,7 +367,7 @@ pub fn run_with(
         },
         max_targets: info.max_schedule_len.min(fovea_shm::MAX_PLAN_ENTRIES),
         plan: config.streams.mode.plans(),
-        policy: policy::make_policy(&config.policy, streams.fps),
+        policy: planner,
         detections: detector.is_some().then_some(det_rx),
         tracker: config.tracker,
         oracle,
@@ -346,6 +419,7 @@ pub fn run_with(
                 max_subscribers: config.max_subscribers,
                 detector,
                 results: det_tx,
+                features,
                 shared: Arc::clone(&shared),
                 shutdown: shutdown.clone(),
             };

@@ -13,6 +13,8 @@ use std::time::Duration;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
 use fovea_drivers::{PixelRect, RoiSchedule, RoiTarget};
+use fovea_perception::detector::{FrameFormat, FrameView};
+use fovea_perception::learned::{LearnedPolicy, RoiEncoder, crop_resized, objects_in_window};
 use fovea_perception::policy::{
     FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
     Policy, SaccadePolicy, Salience, SalientPolicy, ScriptedPolicy,
@@ -22,7 +24,7 @@ use fovea_scene::{ObjectClass, Scene, SceneConfig};
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic, TracksMsg, WireRect, WireTrack};
 
 use crate::config::{OracleTarget, PolicyConfig, PolicyKind};
-use crate::shared::{Shared, Stage};
+use crate::shared::{Shared, Stage, frame_subscriber_when_ready};
 use crate::shutdown::Shutdown;
 
 /// One FFoV frame's detections, from the inference thread.
@@ -34,6 +36,36 @@ pub struct DetectedFrame {
     pub driver_sequence: u64,
     /// Detections in FFoV pixels.
     pub detections: Vec<Detection>,
+    /// RoIAlign features of each detection (learned policy only; empty otherwise).
+    pub global: Vec<f32>,
+}
+
+/// What plans: a heuristic policy, or the learned one with its ROI encoder (which the stage
+/// feeds every frame).
+pub enum Planner {
+    /// Any [`Policy`] that needs nothing but the tracks.
+    Heuristic(Box<dyn Policy + Send>),
+    /// The learned policy.
+    Learned(Box<LearnedParts>),
+}
+
+/// The learned policy's networks.
+pub struct LearnedParts {
+    /// The Set Transformer policy (and its token builder).
+    pub policy: LearnedPolicy,
+    /// MobileNetV3-Small on object crops out of the ROI stream.
+    pub encoder: RoiEncoder,
+    /// The conditioning target's initial box (sensor pixels), set from the first frame's map.
+    pub condition: Option<BBox>,
+}
+
+impl Planner {
+    fn policy(&mut self) -> &mut dyn Policy {
+        match self {
+            Planner::Heuristic(p) => p.as_mut(),
+            Planner::Learned(l) => &mut l.policy,
+        }
+    }
 }
 
 /// The ground truth of the mock scene, for the oracle policy.
@@ -76,9 +108,10 @@ impl Oracle for SceneOracle {
     }
 }
 
-/// The configured policy.
-pub fn make_policy(cfg: &PolicyConfig, fps: f64) -> Box<dyn Policy + Send> {
-    match &cfg.kind {
+/// The configured heuristic policy (`None` for `learned`, whose networks [`LearnedParts`]
+/// holds).
+pub fn make_policy(cfg: &PolicyConfig, fps: f64) -> Option<Box<dyn Policy + Send>> {
+    Some(match &cfg.kind {
         PolicyKind::Fixed { centre } => Box::new(FixedPolicy { centre: *centre }),
         PolicyKind::Scripted { path, period_s } => {
             Box::new(ScriptedPolicy { path: path.clone(), period_s: *period_s, fps })
@@ -95,7 +128,8 @@ pub fn make_policy(cfg: &PolicyConfig, fps: f64) -> Box<dyn Policy + Send> {
             initial[3] as f32,
         ))),
         PolicyKind::Oracle { .. } => Box::new(OraclePolicy),
-    }
+        PolicyKind::Learned(_) => return None,
+    })
 }
 
 /// Everything the policy thread needs.
@@ -117,7 +151,7 @@ pub struct PolicyStage {
     /// Whether there is an ROI to plan (not in the spatial baseline).
     pub plan: bool,
     /// The policy.
-    pub policy: Box<dyn Policy + Send>,
+    pub policy: Planner,
     /// Detections from the inference thread (`None`: no detector; follow the FFoV stream).
     pub detections: Option<Receiver<DetectedFrame>>,
     /// Tracker settings.
@@ -148,16 +182,17 @@ impl PolicyStage {
         };
         // Without a detector, the FFoV stream is the frame clock; the capture thread creates it.
         let ffov = if self.detections.is_none() {
-            Some(loop {
-                match shm.frame_subscriber(&self.camera, Topic::Ffov) {
-                    Ok(s) => break s,
-                    Err(ShmError::NotFound { .. }) if !self.shutdown.is_requested() => {
-                        self.shared.beat(Stage::Policy, monotonic_ns());
-                        std::thread::sleep(Duration::from_millis(20));
-                    }
-                    Err(e) => return Err(e),
-                }
-            })
+            match frame_subscriber_when_ready(
+                &shm,
+                &self.camera,
+                Topic::Ffov,
+                &self.shared,
+                Stage::Policy,
+                &self.shutdown,
+            )? {
+                Some(s) => Some(s),
+                None => return Ok(()),
+            }
         } else {
             None
         };
@@ -169,6 +204,23 @@ impl PolicyStage {
                 "the sensor takes shorter plans than policy.horizon"
             );
         }
+        // The learned policy reads crops of tracked objects out of the ROI stream.
+        let roi = match self.policy {
+            Planner::Learned(_) => match frame_subscriber_when_ready(
+                &shm,
+                &self.camera,
+                Topic::Roi,
+                &self.shared,
+                Stage::Policy,
+                &self.shutdown,
+            )? {
+                Some(s) => Some(s),
+                None => return Ok(()),
+            },
+            Planner::Heuristic(_) => None,
+        };
+        let mut crop_errors = 0u64;
+        let mut conditioned = false;
         let mut tracker = Tracker::new(self.tracker);
         let mut planned: Vec<PlannedWindow> = Vec::with_capacity(horizon as usize);
         let mut next_plan_at: Option<u64> = None;
@@ -186,10 +238,31 @@ impl PolicyStage {
                     let mut last = first.sequence;
                     for f in std::iter::once(first).chain(rx.try_iter()) {
                         tracker.update(f.sequence, &f.detections);
+                        if let Planner::Learned(l) = &mut self.policy {
+                            if !conditioned {
+                                conditioned = true;
+                                condition_from(l, &f, &self.geometry);
+                            }
+                            l.policy.builder_mut().observe_detections(
+                                f.sequence,
+                                tracker.tracks(),
+                                &f.detections,
+                                &f.global,
+                            );
+                        }
                         if let Some(o) = self.oracle.as_mut() {
                             o.offset = f.sequence as i64 - f.driver_sequence as i64;
                         }
                         last = f.sequence;
+                    }
+                    if let (Planner::Learned(l), Some(sub)) = (&mut self.policy, &roi)
+                        && let Some((frame, _)) = sub.latest(Duration::ZERO)?
+                        && let Err(e) = observe_roi(l, &frame, &tracker, last, &self.geometry)
+                    {
+                        crop_errors += 1;
+                        if crop_errors == 1 || crop_errors.is_power_of_two() {
+                            tracing::warn!(error = %e, count = crop_errors, "ROI encoder failed");
+                        }
                     }
                     if let Some(p) = &tracks_pub {
                         publish_tracks(
@@ -225,7 +298,12 @@ impl PolicyStage {
                 tracks: tracker.tracks(),
                 oracle: self.oracle.as_ref().map(|o| o as &dyn Oracle),
             };
-            self.policy.plan(&ctx, &mut planned);
+            self.policy.policy().plan(&ctx, &mut planned);
+            if let Planner::Learned(l) = &self.policy
+                && let Some(e) = l.policy.last_error()
+            {
+                tracing::warn!(error = %e, "learned policy failed; the plan holds the centre");
+            }
             if planned.is_empty() {
                 continue;
             }
@@ -245,7 +323,7 @@ impl PolicyStage {
                 }
                 Err(TrySendError::Disconnected(_)) => break,
             }
-            let code = self.policy.code();
+            let code = self.policy.policy().code();
             let camera_id = self.camera_id;
             plan_pub.publish_with(|p| {
                 p.plan_id = plan_id;
@@ -271,6 +349,81 @@ impl PolicyStage {
         }
         Ok(())
     }
+}
+
+/// Sets the learned policy's conditioning token from the first detected frame (its RoIAlign
+/// features at the configured initial box); without a box the policy is unconditioned.
+fn condition_from(l: &mut LearnedParts, f: &DetectedFrame, g: &PlanGeometry) {
+    let image =
+        (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
+    let Some(b) = l.condition else {
+        l.policy.builder_mut().set_condition(None, image);
+        return;
+    };
+    let s = 1.0 / g.track_to_sensor;
+    let fb = b.scaled(s, s);
+    // The box's features: the detection that overlaps it best (the inference thread computed
+    // RoIAlign for every detection); none overlapping: zeros, the box alone conditions.
+    let n = l.policy.shape().global_dim;
+    let best = f
+        .detections
+        .iter()
+        .enumerate()
+        .map(|(i, d)| (i, d.bbox.iou(&fb)))
+        .filter(|(_, iou)| *iou > 0.0)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i);
+    let zeros = vec![0.0; n];
+    let features = match best {
+        Some(i) if f.global.len() >= (i + 1) * n => &f.global[i * n..(i + 1) * n],
+        _ => &zeros[..],
+    };
+    l.policy.builder_mut().set_condition(Some((features, fb)), image);
+}
+
+/// Feeds the ROI encoder's features of every track wholly inside `frame`'s ROI window (the
+/// tracks predicted from their latest update at `last` to the ROI frame's sequence).
+fn observe_roi(
+    l: &mut LearnedParts,
+    frame: &fovea_shm::Frame,
+    tracker: &Tracker,
+    last: u64,
+    g: &PlanGeometry,
+) -> Result<(), String> {
+    let (h, pixels) = frame.parts();
+    let r = h.roi;
+    if r.width == 0 || r.height == 0 || h.sequence < last {
+        return Ok(());
+    }
+    let format = match h.pixel_format {
+        x if x == u32::from_le_bytes(*b"RGB3") => FrameFormat::Rgb24,
+        x if x == u32::from_le_bytes(*b"GREY") => FrameFormat::Grey8,
+        _ => return Ok(()),
+    };
+    let window =
+        fovea_perception::policy::Window { x: r.x, y: r.y, width: r.width, height: r.height };
+    let (sx, sy) = (h.width as f32 / r.width as f32, h.height as f32 / r.height as f32);
+    let view = FrameView {
+        data: pixels,
+        width: h.width,
+        height: h.height,
+        stride: h.stride as usize,
+        format,
+    };
+    let ahead = u32::try_from(h.sequence - last).unwrap_or(u32::MAX);
+    let inside: Vec<(u64, BBox)> =
+        objects_in_window(tracker.tracks(), &window, g.track_to_sensor, ahead)
+            .map(|(t, b)| (t.id, b.scaled(sx, sy)))
+            .collect();
+    let size = l.encoder.size();
+    for (id, rect) in inside {
+        let features = l
+            .encoder
+            .run(|input| crop_resized(&view, &rect, size, input))
+            .map_err(|e| e.to_string())?;
+        l.policy.builder_mut().observe_roi(h.sequence, id, features);
+    }
+    Ok(())
 }
 
 fn publish_tracks(
@@ -342,7 +495,8 @@ mod tests {
             let p = make_policy(
                 &PolicyConfig { kind, history: 4, horizon: 16, replan_interval: 8 },
                 30.0,
-            );
+            )
+            .unwrap();
             assert!(!p.name().is_empty());
         }
     }

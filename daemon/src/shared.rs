@@ -211,6 +211,32 @@ impl Shared {
     }
 }
 
+/// Subscribes to `topic` of `camera` once the capture thread has created it, beating `stage`
+/// while it waits; `None` when shutdown was requested first.
+///
+/// # Errors
+/// Any [`fovea_shm::ShmError`] other than "not created yet".
+pub fn frame_subscriber_when_ready(
+    shm: &fovea_shm::Shm,
+    camera: &fovea_shm::CameraName,
+    topic: fovea_shm::Topic,
+    shared: &Shared,
+    stage: Stage,
+    shutdown: &crate::shutdown::Shutdown,
+) -> Result<Option<fovea_shm::FrameSubscriber>, fovea_shm::ShmError> {
+    loop {
+        match shm.frame_subscriber(camera, topic) {
+            Ok(s) => return Ok(Some(s)),
+            Err(fovea_shm::ShmError::NotFound { .. }) if !shutdown.is_requested() => {
+                shared.beat(stage, fovea_drivers::clock::monotonic_ns());
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Err(fovea_shm::ShmError::NotFound { .. }) => return Ok(None),
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
