@@ -13,6 +13,10 @@ use anyhow::{Context as _, bail};
 use clap::Parser;
 use fovea_daemon::{DaemonConfig, RecordingNotifier, Shutdown};
 use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
+use fovea_perception::learned::npy::parse_f32;
+use fovea_perception::learned::{
+    Decode, LearnedPolicy, RoiEncoder, SetTransformerNet, TokenBatch, crop_resized,
+};
 use fovea_perception::policy::{
     FollowPolicy, PlanContext, PlanGeometry, Policy, SaccadePolicy, Salience, SalientPolicy,
 };
@@ -47,6 +51,15 @@ struct Args {
     /// bench/tools/requirements.txt).
     #[arg(long)]
     python: Option<PathBuf>,
+    /// The learned policy's ROI encoder (ONNX; its row is skipped when the file is missing).
+    #[arg(long, default_value = "models/policy/fovea-mobilenetv3-small-roi96.onnx")]
+    roi_encoder: PathBuf,
+    /// The learned policy (ONNX) and the folder of its recorded inputs (`parity/<task>`).
+    #[arg(long, default_value = "models/policy/fovea-policy-tracking.onnx")]
+    policy: PathBuf,
+    /// Inputs for the policy timing (the first recorded test vector).
+    #[arg(long, default_value = "models/policy/parity/tracking")]
+    policy_inputs: PathBuf,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -153,6 +166,165 @@ fn detector_rows(
     }
     let f = facts.context("no thread count")?;
     Ok((rows, f.parameters, f.gflops))
+}
+
+/// onnxruntime's median on `model` with `input` (a raw f32 file or a folder of `.npy`).
+fn ort_ms(
+    py: &Path,
+    model: &Path,
+    threads: usize,
+    iterations: usize,
+    input: &Path,
+) -> anyhow::Result<(f64, f64)> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
+    let o = Command::new(py)
+        .arg(&script)
+        .arg(model)
+        .arg(threads.to_string())
+        .arg(iterations.to_string())
+        .arg(input)
+        .output()?;
+    if !o.status.success() {
+        bail!(
+            "onnxruntime benchmark of {} failed: {}",
+            model.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+    Ok((v["median_ms"].as_f64().unwrap_or(f64::NAN), v["output0_sum"].as_f64().unwrap_or(f64::NAN)))
+}
+
+/// Median milliseconds of `run` over `iterations` calls after 3 warm-up calls, and the value
+/// the last call returned (an output checksum).
+fn timed(
+    iterations: usize,
+    mut run: impl FnMut() -> anyhow::Result<f64>,
+) -> anyhow::Result<(f64, f64)> {
+    let mut times = Vec::with_capacity(iterations);
+    let mut last = 0.0;
+    for i in 0..iterations + 3 {
+        let t = Instant::now();
+        last = run()?;
+        if i >= 3 {
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    Ok((median(&mut times), last))
+}
+
+/// One learned network: its facts and the timings per thread count.
+struct NetRow {
+    name: &'static str,
+    parameters: u64,
+    gflops: f64,
+    paper_ms: &'static str,
+    rows: Vec<EngineRow>,
+}
+
+/// The ROI encoder on one real crop (a player cut out of a full-resolution ROI) and the Set
+/// Transformer on its first recorded test vector, tract and onnxruntime side by side.
+fn learned_rows(args: &Args, py: &Path, scene: &Scene) -> anyhow::Result<Vec<NetRow>> {
+    let mut out = Vec::new();
+    let dir = tempfile::tempdir()?;
+    if args.roi_encoder.is_file() {
+        let bytes = std::fs::read(&args.roi_encoder)?;
+        let mut roi = vec![0u8; 480 * 270 * 3];
+        scene.render(
+            60,
+            PixelRect::new(720, 405, 480, 270),
+            &mut ImageMut {
+                data: &mut roi,
+                width: 480,
+                height: 270,
+                stride: 1440,
+                layout: Layout::Rgb24,
+            },
+        )?;
+        let view = FrameView {
+            data: &roi,
+            width: 480,
+            height: 270,
+            stride: 1440,
+            format: FrameFormat::Rgb24,
+        };
+        let mut gt = Vec::new();
+        scene.ground_truth(60, &mut gt);
+        let rect = gt
+            .iter()
+            .map(|g| BBox::from_xywh(g.bbox.x - 720.0, g.bbox.y - 405.0, g.bbox.w, g.bbox.h))
+            .find(|b| b.is_inside(&BBox::new(0.0, 0.0, 480.0, 270.0), 0.0))
+            .unwrap_or_else(|| BBox::from_xywh(200.0, 100.0, 40.0, 80.0));
+        let mut rows = Vec::new();
+        let mut facts = None;
+        for &threads in &args.threads {
+            let mut enc = RoiEncoder::new(&bytes, threads)?;
+            facts = Some(enc.facts());
+            let size = enc.size();
+            let mut crop = vec![0.0f32; 3 * size * size];
+            crop_resized(&view, &rect, size, &mut crop);
+            let (tract, sum) = timed(args.iterations * 3, || {
+                Ok(enc.run(|x| x.copy_from_slice(&crop))?.iter().map(|&v| f64::from(v)).sum())
+            })?;
+            let path = dir.path().join("crop.f32");
+            std::fs::write(&path, crop.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())?;
+            let (ort, ort_sum) =
+                ort_ms(py, &args.roi_encoder, threads, args.iterations * 3, &path)?;
+            rows.push(EngineRow { threads, tract_ms: tract, ort_ms: ort, tract_sum: sum, ort_sum });
+        }
+        let f = facts.context("no thread count")?;
+        out.push(NetRow {
+            name: "MobileNetV3-Small ROI encoder, one 96x96 crop",
+            parameters: f.parameters,
+            gflops: f.gflops,
+            paper_ms: "6.2",
+            rows,
+        });
+    } else {
+        eprintln!("{} missing: no ROI encoder row", args.roi_encoder.display());
+    }
+    if args.policy.is_file() && args.policy_inputs.is_dir() {
+        let bytes = std::fs::read(&args.policy)?;
+        let load = |name: &str| -> anyhow::Result<Vec<f32>> {
+            let p = args.policy_inputs.join(format!("{name}.npy"));
+            let (shape, v) =
+                parse_f32(&std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?)?;
+            let per: usize = shape[1..].iter().product();
+            Ok(v[..per].to_vec())
+        };
+        let tokens = TokenBatch {
+            roi: load("roi")?,
+            global: load("global")?,
+            det: load("det")?,
+            motion: load("motion")?,
+            mask: load("mask")?,
+            cond: load("cond")?,
+            ids: Vec::new(),
+        };
+        let mut rows = Vec::new();
+        let mut facts = None;
+        for &threads in &args.threads {
+            let mut net = SetTransformerNet::new(&bytes, threads)?;
+            facts = Some(net.facts());
+            let (tract, sum) = timed(args.iterations * 3, || {
+                Ok(net.run(&tokens)?.iter().map(|&v| f64::from(v)).sum())
+            })?;
+            let (ort, ort_sum) =
+                ort_ms(py, &args.policy, threads, args.iterations * 3, &args.policy_inputs)?;
+            rows.push(EngineRow { threads, tract_ms: tract, ort_ms: ort, tract_sum: sum, ort_sum });
+        }
+        let f = facts.context("no thread count")?;
+        out.push(NetRow {
+            name: "Set Transformer policy, 25 object tokens, 16-frame logits",
+            parameters: f.parameters,
+            gflops: f.gflops,
+            paper_ms: "3.0",
+            rows,
+        });
+    } else {
+        eprintln!("{} missing: no Set Transformer row", args.policy.display());
+    }
+    Ok(out)
 }
 
 /// 25 objects drifting across a 480×270 FFoV, with one missed detection in ten.
@@ -303,6 +475,16 @@ fn main() -> anyhow::Result<()> {
     let saccade = policy_us(&mut SaccadePolicy::new(vec![3], 2), &tracker);
     let follow =
         policy_us(&mut FollowPolicy::new(BBox::from_xywh(400.0, 200.0, 40.0, 60.0)), &tracker);
+    eprintln!("timing the learned policy's networks ...");
+    let nets = learned_rows(&args, &py, &scene)?;
+    // The whole learned plan (tokens from 25 tracks, the Set Transformer, decoding).
+    let learned_plan = match std::fs::read(&args.policy) {
+        Ok(bytes) => {
+            let mut p = LearnedPolicy::new(SetTransformerNet::new(&bytes, 1)?, Decode::Argmax);
+            Some(policy_us(&mut p, &tracker))
+        }
+        Err(_) => None,
+    };
 
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -341,6 +523,34 @@ fn main() -> anyhow::Result<()> {
     );
     println!("| policy `saccade`, 16-frame plan | 0 | ~0 | 1 | {:.4} | – | – | |", saccade / 1e3);
     println!("| policy `follow`, 16-frame plan | 0 | ~0 | 1 | {:.4} | – | – | |", follow / 1e3);
+    for n in &nets {
+        for r in &n.rows {
+            println!(
+                "| {} | {:.2}M | {:.3} | {} | {:.2} | {:.2} | {:.2}x | {} |",
+                n.name,
+                n.parameters as f64 / 1e6,
+                n.gflops,
+                r.threads,
+                r.tract_ms,
+                r.ort_ms,
+                r.tract_ms / r.ort_ms,
+                n.paper_ms
+            );
+        }
+    }
+    if let Some(us) = learned_plan {
+        println!(
+            "| policy `learned`, 16-frame plan (tokens of 25 tracks + Set Transformer + decoding) | – | – | 1 | {:.2} | – | – | 3.0 |",
+            us / 1e3
+        );
+    }
+    for (name, r) in nets.iter().flat_map(|n| n.rows.iter().map(move |r| (n.name, r))) {
+        let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
+        println!(
+            "\noutput check, {name} ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
+            r.threads, r.tract_sum, r.ort_sum
+        );
+    }
     for r in &rows {
         let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
         println!(
