@@ -57,6 +57,11 @@ for s in "${scenarios[@]}"; do
     script=$here/scenario-$s.sh
     [ -f "$script" ] || { echo "run.sh: error: $script missing" >&2; exit 3; }
     initrd=$cache_dir/$s.cpio.gz
+    # A hot-unplug boot takes 28-40 s when the guest survives the UDC unbind; when its kernel
+    # hangs there (most boots on 2026-12-14, see tests/emulated/README.md) nothing more comes,
+    # so it is given up sooner than the others.
+    scenario_timeout=150 boot_timeout=240
+    [ "$s" = hotplug ] && scenario_timeout=100 boot_timeout=120
     # The V4L2 scenario wants vivid's webcam input first (input 0, the one opened by default:
     # it takes frame rates through VIDIOC_S_PARM) and an HDMI input second.
     vivid=()
@@ -64,10 +69,10 @@ for s in "${scenarios[@]}"; do
     "$here/build-initramfs.sh" --cache "$cache_dir" --out "$initrd" --scenario "$script" \
         --bin "$cache_dir/bin/fovead" --bin "$cache_dir/bin/fovea-gadget" \
         --bin "$cache_dir/bin/fovea-emu-check" --bin "$cache_dir/bin/fovea" \
-        "${vivid[@]}" "${extra[@]}" --scenario-timeout 150
+        "${vivid[@]}" "${extra[@]}" --scenario-timeout "$scenario_timeout"
     start=$(date +%s.%N)
     set +e
-    "$here/run-qemu.sh" --cache "$cache_dir" --initrd "$initrd" --timeout 240 \
+    "$here/run-qemu.sh" --cache "$cache_dir" --initrd "$initrd" --timeout "$boot_timeout" \
         --log "$cache_dir/logs/$s.log"
     rc=$?
     set -e
