@@ -28,7 +28,7 @@ fn scenario(name: &str) {
     };
     let mut out = run();
     // Exit 2: no result line at all, the guest kernel stopped. It happens right after the UDC
-    // unbind of the hot-unplug scenario (1 of 4 boots on 2026-12-13, 5 of 8 on 2026-12-14;
+    // unbind of the hot-unplug scenario (1 of 4 boots on 2026-12-13, 7 of 10 on 2026-12-14;
     // cause not found, docs in tests/emulated/README.md). Such a boot is repeated, up to 4
     // boots in all, each said out loud; a scenario that fails (exit 1) fails at once.
     let mut boots = 1;
