@@ -27,10 +27,10 @@ fn scenario(name: &str) {
             .unwrap_or_else(|e| panic!("{}: {e}", script.display()))
     };
     let mut out = run();
-    // Exit 2: no result line at all, the guest kernel stopped. It happens right after the UDC
-    // unbind of the hot-unplug scenario (1 of 4 boots on 2026-12-13, 7 of 10 on 2026-12-14;
-    // cause not found, docs in tests/emulated/README.md). Such a boot is repeated, up to 4
-    // boots in all, each said out loud; a scenario that fails (exit 1) fails at once.
+    // Exit 2: no result line at all, the guest stopped. The hot-unplug used to hang right
+    // after the UDC unbind (a FunctionFS mutex held by a blocking ep0 read; fixed in
+    // fovea-gadget, tests/emulated/README.md). A boot without a result is still repeated, up
+    // to 4 boots in all, each said out loud; a scenario that fails (exit 1) fails at once.
     let mut boots = 1;
     while out.status.code() == Some(2) && boots < 4 {
         let log = String::from_utf8_lossy(&out.stdout);

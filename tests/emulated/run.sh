@@ -57,9 +57,9 @@ for s in "${scenarios[@]}"; do
     script=$here/scenario-$s.sh
     [ -f "$script" ] || { echo "run.sh: error: $script missing" >&2; exit 3; }
     initrd=$cache_dir/$s.cpio.gz
-    # A hot-unplug boot takes 28-40 s when the guest survives the UDC unbind; when its kernel
-    # hangs there (most boots on 2026-12-14, see tests/emulated/README.md) nothing more comes,
-    # so it is given up sooner than the others.
+    # A hot-unplug boot takes 27-40 s; if its guest hangs at the UDC unbind (the FunctionFS
+    # deadlock fixed in fovea-gadget, tests/emulated/README.md) nothing more comes, so it is
+    # given up sooner than the others.
     scenario_timeout=150 boot_timeout=240
     [ "$s" = hotplug ] && scenario_timeout=100 boot_timeout=120
     # The V4L2 scenario wants vivid's webcam input first (input 0, the one opened by default:

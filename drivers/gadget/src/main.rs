@@ -122,6 +122,45 @@ fn main() -> ExitCode {
     }
 }
 
+/// `ep0` opened `O_NONBLOCK`, read and written as if blocking: a read that would block waits in
+/// `poll()` (which takes FunctionFS's mutex only briefly), a write that would block is retried.
+struct PolledEp0(File);
+
+impl std::io::Read for PolledEp0 {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        loop {
+            match self.0.read(buf) {
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    let mut fds =
+                        [rustix::event::PollFd::new(&self.0, rustix::event::PollFlags::IN)];
+                    let timeout = rustix::event::Timespec { tv_sec: 0, tv_nsec: 100_000_000 };
+                    match rustix::event::poll(&mut fds, Some(&timeout)) {
+                        Ok(_) | Err(rustix::io::Errno::INTR) => {}
+                        Err(e) => return Err(e.into()),
+                    }
+                }
+                r => return r,
+            }
+        }
+    }
+}
+
+impl std::io::Write for PolledEp0 {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        loop {
+            match self.0.write(buf) {
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                r => return r,
+            }
+        }
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
+}
+
 /// Opens `ep0` and writes the descriptors and strings.
 fn open_ep0(dir: &Path) -> anyhow::Result<File> {
     let path = dir.join("ep0");
@@ -144,7 +183,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     let settings = args.settings();
     let core = DeviceCore::new(settings.clone()).context("invalid scene settings")?;
-    let mut ep0 = open_ep0(&args.ffs)?;
+    // ep0 is read non-blocking, waiting in poll(): a blocking read of ep0 sleeps in the kernel
+    // holding FunctionFS's mutex, and unbinding the UDC needs that mutex (functionfs_unbind),
+    // so an unbind that came while the control thread waited for the next event deadlocked
+    // the writer of the UDC file (seen in the emulated hot-unplug: `task sh blocked` in
+    // functionfs_unbind → __mutex_lock).
+    let ep0 = open_ep0(&args.ffs)?;
+    let flags = rustix::fs::fcntl_getfl(&ep0).context("reading ep0's flags")?;
+    rustix::fs::fcntl_setfl(&ep0, flags | rustix::fs::OFlags::NONBLOCK)
+        .context("making ep0 non-blocking")?;
+    let mut ep0 = PolledEp0(ep0);
     let ep1_path = args.ffs.join("ep1");
     // O_NONBLOCK: a write while the endpoint is disabled (unplugged) fails with EAGAIN
     // instead of waiting for the next connection and sending it a stale transfer. Writes on
