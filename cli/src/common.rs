@@ -206,6 +206,12 @@ pub fn percentiles(v: &mut [u64]) -> Option<(u64, u64)> {
     Some((rank(0.5), rank(0.99)))
 }
 
+/// Locks `m` for the worker threads of `fovea eval` and `fovea dataset policy`: a worker
+/// that panicked leaves its results behind, not a poisoned lock.
+pub fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -164,20 +164,14 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
                     match (load(&det_bytes, spec.confidence), load(&down_bytes, spec.confidence)) {
                         (Ok(a), Ok(b)) => (a, b),
                         (Err(e), _) | (_, Err(e)) => {
-                            errors
-                                .lock()
-                                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                                .push(format!("{e:#}"));
+                            crate::common::lock(&errors).push(format!("{e:#}"));
                             return;
                         }
                     };
                 let mut learned = match learned_bytes.as_ref().map(LearnedBytes::load).transpose() {
                     Ok(l) => l,
                     Err(e) => {
-                        errors
-                            .lock()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .push(format!("{e:#}"));
+                        crate::common::lock(&errors).push(format!("{e:#}"));
                         return;
                     }
                 };
@@ -198,13 +192,10 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
                     if let Some(m) = learned.as_mut()
                         && let Some(e) = m.errors.drain(..).next()
                     {
-                        errors
-                            .lock()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .push(format!("learned policy: {e}"));
+                        crate::common::lock(&errors).push(format!("learned policy: {e}"));
                         return;
                     }
-                    results.lock().unwrap_or_else(std::sync::PoisonError::into_inner).extend(r);
+                    crate::common::lock(&results).extend(r);
                 }
             });
         }

@@ -202,10 +202,7 @@ pub fn policy(
                 let (mut det, mut enc) = match load() {
                     Ok(m) => m,
                     Err(e) => {
-                        errors
-                            .lock()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .push(format!("{e:#}"));
+                        crate::common::lock(&errors).push(format!("{e:#}"));
                         return;
                     }
                 };
@@ -226,16 +223,10 @@ pub fn policy(
                                 v.len(),
                                 started.elapsed().as_secs_f64()
                             );
-                            results
-                                .lock()
-                                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                                .push((i, v));
+                            crate::common::lock(&results).push((i, v));
                         }
                         Err(e) => {
-                            errors
-                                .lock()
-                                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                                .push(format!("scene {i}: {e}"));
+                            crate::common::lock(&errors).push(format!("scene {i}: {e}"));
                             return;
                         }
                     }
