@@ -8,6 +8,10 @@
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
 #   SCENES=8 TRACKING_ITERS=300 TEXT_ITERS=300 train/train.sh policy   # a quick smoke run
+#
+# MODELS_OUT=DIR writes the models and cards there instead of models/ (models/detector,
+# models/policy); DATA_DIR=DIR renders the data sets there instead of train/data. A smoke run
+# with both set leaves the committed models untouched.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
@@ -21,45 +25,49 @@ fi
 
 (cd "$root" && cargo build --release --locked -p fovea_cli)
 export YOLO_CONFIG_DIR="$here/runs/.ultralytics" YOLO_OFFLINE=1
+models="${MODELS_OUT:-$root/models}"
+datadir="${DATA_DIR:-$here/data}"
+mkdir -p "$models" "$datadir"
+models="$(cd "$models" && pwd)" datadir="$(cd "$datadir" && pwd)"
 
 case "$what" in
   detector)
-    data="$here/data/detect"
+    data="$datadir/detect"
     "$root/target/release/fovea" dataset detector --out "$data" \
       --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" \
       --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
-      --runs "$here/runs" --name fovea-yolo11n-det --out "$root/models/detector" ${RESUME:+--resume}
+      --runs "$here/runs" --name fovea-yolo11n-det --out "$models/detector" ${RESUME:+--resume}
     ;;
   detector-obb)
     # Text as oriented boxes; initialised from the trained detect model (run `detector` first).
     init="$here/runs/fovea-yolo11n-det-best.pt"
     [[ -f "$init" ]] || { echo "train.sh detector-obb: $init missing; run train/train.sh detector first" >&2; exit 2; }
-    data="$here/data/obb"
+    data="$datadir/obb"
     "$root/target/release/fovea" dataset detector --out "$data" \
       --train "${TRAIN_IMAGES:-200}" --val "${VAL_IMAGES:-50}" --seed 2027 --labels obb
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" --init "$init" \
       --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 \
-      --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$root/models/detector" ${RESUME:+--resume}
+      --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$models/detector" ${RESUME:+--resume}
     ;;
   policy)
     # 1. The ROI encoder (MobileNetV3-Small) on object crops; 2. the policies' data sets,
     # made with that encoder through tract; 3. the two Set Transformers (paper A.4 settings).
-    out="$root/models/policy"
-    "$root/target/release/fovea" dataset crops --out "$here/data/crops" --count "${CROPS:-6000}"
+    out="$models/policy"
+    "$root/target/release/fovea" dataset crops --out "$datadir/crops" --count "${CROPS:-6000}"
     cd "$here/policy"
-    "$here/.venv/bin/python" encoder.py --data "$here/data/crops" --epochs "${ENCODER_EPOCHS:-6}" --out "$out"
+    "$here/.venv/bin/python" encoder.py --data "$datadir/crops" --epochs "${ENCODER_EPOCHS:-6}" --out "$out"
     cd "$root"
     for task in tracking text; do
-      "$root/target/release/fovea" dataset policy --task "$task" --out "$here/data/policy-$task" \
+      "$root/target/release/fovea" dataset policy --task "$task" --out "$datadir/policy-$task" \
         --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 --roi-encoder "$out/fovea-mobilenetv3-small-roi96.onnx"
     done
     cd "$here/policy"
-    "$here/.venv/bin/python" train_policy.py --task tracking --data "$here/data/policy-tracking" \
+    "$here/.venv/bin/python" train_policy.py --task tracking --data "$datadir/policy-tracking" \
       --iters "${TRACKING_ITERS:-3000}" --out "$out"
-    "$here/.venv/bin/python" train_policy.py --task text --data "$here/data/policy-text" \
+    "$here/.venv/bin/python" train_policy.py --task text --data "$datadir/policy-text" \
       --iters "${TEXT_ITERS:-5000}" --out "$out"
     ;;
   *)
