@@ -25,6 +25,11 @@ fn shipped_profiles_are_valid() {
             "1920x1080 @ 30 fps): FFoV 480x270, ROI 480x270 -> 480x270, rgb24, pixel budget 0.1250",
         ),
         ("sensor-200mp.toml", "16384x12288 @ 15 fps): FFoV 4096x3072, ROI 4096x3072 -> 4096x3072"),
+        (
+            "low-latency.toml",
+            "1920x1080 @ 30 fps): FFoV 480x270, ROI 480x270 -> 480x270, rgb24, pixel budget 0.1250",
+        ),
+        ("learned.toml", "1920x1080 @ 30 fps): FFoV 480x270, ROI 480x270 -> 480x270"),
     ] {
         let (code, stdout, stderr) = check(&configs.join(file));
         assert_eq!(code, 0, "{file}: {stderr}");

@@ -23,7 +23,9 @@ fi
 "$here/.venv/bin/pip" install --quiet --upgrade pip
 "$here/.venv/bin/pip" install --quiet -r "$here/requirements.txt"
 
-(cd "$root" && cargo build --release --locked -p fovea_cli)
+# The whole workspace, as every other release build here: building one package alone unifies
+# features differently and recompiles tract.
+(cd "$root" && cargo build --release --locked --workspace --bins)
 export YOLO_CONFIG_DIR="$here/runs/.ultralytics" YOLO_OFFLINE=1
 models="${MODELS_OUT:-$root/models}"
 datadir="${DATA_DIR:-$here/data}"

@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, bail};
 use clap::Parser;
 use fovea_daemon::{DaemonConfig, RecordingNotifier, Shutdown};
-use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
+use fovea_perception::detector::{
+    DetectorConfig, FrameFormat, FrameView, ModelFacts, YoloDetector,
+};
 use fovea_perception::learned::npy::parse_f32;
 use fovea_perception::learned::{
     Decode, LearnedPolicy, RoiEncoder, SetTransformerNet, TokenBatch, crop_resized,
@@ -32,9 +34,15 @@ mod domain;
     about = "Per-component runtime (tract vs onnxruntime) and control delay"
 )]
 struct Args {
-    /// Saliency detector ONNX.
-    #[arg(long, default_value = "models/detector/fovea-yolo11n-det-480x288.onnx")]
-    detector: PathBuf,
+    /// Saliency detector ONNX files, comma-separated: each is timed and drives its own
+    /// control-delay runs (the default FFoV model, and the smaller input of
+    /// `configs/low-latency.toml`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "models/detector/fovea-yolo11n-det-480x288.onnx,models/detector/fovea-yolo11n-det-256x160.onnx"
+    )]
+    detector: Vec<PathBuf>,
     /// Timed detector runs per engine and thread count.
     #[arg(long, default_value_t = 30)]
     iterations: usize,
@@ -108,16 +116,17 @@ struct EngineRow {
 fn detector_rows(
     args: &Args,
     py: &Path,
-    bytes: &[u8],
+    model: &Path,
     frame: &[u8],
-) -> anyhow::Result<(Vec<EngineRow>, u64, f64)> {
+) -> anyhow::Result<(Vec<EngineRow>, ModelFacts)> {
+    let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
     let dir = tempfile::tempdir()?;
     let input_path = dir.path().join("input.f32");
     let mut rows = Vec::new();
     let mut facts = None;
     for &threads in &args.threads {
         let mut det =
-            YoloDetector::new(bytes, DetectorConfig { threads, ..DetectorConfig::default() })?;
+            YoloDetector::new(&bytes, DetectorConfig { threads, ..DetectorConfig::default() })?;
         facts = Some(det.facts());
         let view = FrameView {
             data: frame,
@@ -147,7 +156,7 @@ fn detector_rows(
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
         let o = Command::new(py)
             .arg(&script)
-            .arg(&args.detector)
+            .arg(model)
             .arg(threads.to_string())
             .arg(args.iterations.to_string())
             .arg(&input_path)
@@ -164,8 +173,7 @@ fn detector_rows(
             ort_sum: v["output0_sum"].as_f64().unwrap_or(f64::NAN),
         });
     }
-    let f = facts.context("no thread count")?;
-    Ok((rows, f.parameters, f.gflops))
+    Ok((rows, facts.context("no thread count")?))
 }
 
 /// onnxruntime's median on `model` with `input` (a raw f32 file or a folder of `.npy`).
@@ -387,10 +395,10 @@ fn policy_us(policy: &mut dyn Policy, tracker: &Tracker) -> f64 {
 /// Runs the daemon in process on the mock sensor with the detector and the `largest` policy;
 /// returns each plan's control delay (frames from its source frame to the first frame it
 /// commanded) and the detector's p50.
-fn control_delays(args: &Args, seconds: u64, threads: usize) -> anyhow::Result<(Vec<u64>, f64)> {
+fn control_delays(model: &Path, seconds: u64, threads: usize) -> anyhow::Result<(Vec<u64>, f64)> {
     let domain = domain::private_domain("fbr")?;
     let (dir, iox) = (&domain.dir, &domain.config);
-    let model = std::fs::canonicalize(&args.detector)?;
+    let model = std::fs::canonicalize(model)?;
     let text = format!(
         "[detector]\nmodel = \"{}\"\nthreads = {threads}\n[policy]\nkind = \"largest\"\n[stats]\nprint = false\n[services]\niceoryx2-config = \"{}\"\n",
         model.display(),
@@ -450,8 +458,6 @@ fn control_delays(args: &Args, seconds: u64, threads: usize) -> anyhow::Result<(
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let bytes = std::fs::read(&args.detector)
-        .with_context(|| format!("reading {}", args.detector.display()))?;
     let py = python(args.python.clone())?;
     let scene = Scene::new(SceneConfig::default())?;
     let mut frame = vec![0u8; 480 * 270 * 3];
@@ -466,8 +472,12 @@ fn main() -> anyhow::Result<()> {
             layout: Layout::Rgb24,
         },
     )?;
-    eprintln!("timing the detector ...");
-    let (rows, params, gflops) = detector_rows(&args, &py, &bytes, &frame)?;
+    let mut detectors = Vec::new();
+    for model in &args.detector {
+        eprintln!("timing the detector {} ...", model.display());
+        let (rows, facts) = detector_rows(&args, &py, model, &frame)?;
+        detectors.push((model.clone(), rows, facts));
+    }
     eprintln!("timing the tracker and the policies ...");
     let (tracker_us, tracker) = tracker_us(2000);
     let live = tracker.tracks().len();
@@ -503,15 +513,20 @@ fn main() -> anyhow::Result<()> {
         "| component | parameters | GFLOPs / call | threads | tract ms | onnxruntime ms | tract / onnxruntime | paper (i7-7700HQ) ms |"
     );
     println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
-    for r in &rows {
-        println!(
-            "| YOLO-11n saliency detector, 480x288 FFoV | {:.2}M | {gflops:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
-            params as f64 / 1e6,
-            r.threads,
-            r.tract_ms,
-            r.ort_ms,
-            r.tract_ms / r.ort_ms
-        );
+    for (_, rows, f) in &detectors {
+        for r in rows {
+            println!(
+                "| YOLO-11n saliency detector, {}x{} input | {:.2}M | {:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
+                f.input_width,
+                f.input_height,
+                f.parameters as f64 / 1e6,
+                f.gflops,
+                r.threads,
+                r.tract_ms,
+                r.ort_ms,
+                r.tract_ms / r.ort_ms
+            );
+        }
     }
     println!(
         "| Kalman + Hungarian tracker update, 25 objects ({live} live tracks) | 0 | ~0 | 1 | {:.4} | – | – | 0.5 |",
@@ -551,12 +566,14 @@ fn main() -> anyhow::Result<()> {
             r.threads, r.tract_sum, r.ort_sum
         );
     }
-    for r in &rows {
-        let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
-        println!(
-            "\noutput check ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
-            r.threads, r.tract_sum, r.ort_sum
-        );
+    for (_, rows, f) in &detectors {
+        for r in rows {
+            let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
+            println!(
+                "\noutput check, detector {}x{} ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
+                f.input_width, f.input_height, r.threads, r.tract_sum, r.ort_sum
+            );
+        }
     }
     println!("\ntracker update for 25 objects: {tracker_us:.1} µs (median of 1970 updates)");
     if args.delay_seconds > 0 {
@@ -564,26 +581,29 @@ fn main() -> anyhow::Result<()> {
             "\nend-to-end control delay at 30 fps (daemon with the mock sensor, detector, tracker, policy `largest`; frames from a plan's source frame to the first frame it commanded; paper: about 12.8 frames)\n"
         );
         println!(
-            "| detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
+            "| detector input | detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
         );
-        println!("| ---: | ---: | ---: | ---: | ---: |");
-        for &threads in &args.delay_threads {
-            eprintln!(
-                "running the daemon for {} s (detector threads {threads}) for the control delay ...",
-                args.delay_seconds
-            );
-            let (mut d, det_ms) = control_delays(&args, args.delay_seconds, threads)?;
-            if d.is_empty() {
-                println!("| {threads} | 0 | – | – | {det_ms:.1} |");
-                continue;
+        println!("| --- | ---: | ---: | ---: | ---: | ---: |");
+        for (model, _, f) in &detectors {
+            let size = format!("{}x{}", f.input_width, f.input_height);
+            for &threads in &args.delay_threads {
+                eprintln!(
+                    "running the daemon for {} s (detector {size}, threads {threads}) for the control delay ...",
+                    args.delay_seconds
+                );
+                let (mut d, det_ms) = control_delays(model, args.delay_seconds, threads)?;
+                if d.is_empty() {
+                    println!("| {size} | {threads} | 0 | – | – | {det_ms:.1} |");
+                    continue;
+                }
+                d.sort_unstable();
+                println!(
+                    "| {size} | {threads} | {} | {} | {} | {det_ms:.1} |",
+                    d.len(),
+                    d[d.len() / 2],
+                    d[d.len() - 1]
+                );
             }
-            d.sort_unstable();
-            println!(
-                "| {threads} | {} | {} | {} | {det_ms:.1} |",
-                d.len(),
-                d[d.len() / 2],
-                d[d.len() - 1]
-            );
         }
     }
     Ok(())
