@@ -219,6 +219,7 @@ pub fn scene_samples(
         if !replan && !sample {
             continue;
         }
+        builder.follow_condition(tracker.tracks(), image);
         builder.build(seq, tracker.tracks(), image, &mut tokens);
         let slots: Vec<_> = tokens
             .ids

@@ -200,7 +200,8 @@ pub(crate) fn patches_read(truth: &Truth, n: usize, window: &Window, min_height:
 /// frame `source + 1 + k` (frame index `n + 1 + k` of `truth`).
 ///
 /// - Tracking (`target = Some(id)`): the slots whose window covers the largest share of the
-///   target's true box, if that share is at least a half.
+///   target's true box, if that share is at least a half; of several such slots, those whose
+///   window centre is nearest (within a pixel) the target's centre.
 /// - Text (`target = None`): greedily frame by frame, the slots whose window would read the
 ///   most text patches not yet read (`read`: read by the frames acquired so far, plus those
 ///   the earlier frames of this horizon were assigned to by the first best slot); a frame
@@ -251,7 +252,20 @@ pub(crate) fn targets(
         if !enough {
             continue;
         }
-        let winners: Vec<usize> = (0..scores.len()).filter(|&i| scores[i] >= best).collect();
+        let mut winners: Vec<usize> = (0..scores.len()).filter(|&i| scores[i] >= best).collect();
+        // Tracking ties (several windows hold all of the target, as neighbours' windows often
+        // do): the window centred nearest the target keeps it longest, so only it is right.
+        if let Some(b) = target.and_then(|id| truth.find(f, id))
+            && winners.len() > 1
+        {
+            let (bx, by) = b.centre();
+            let off = |i: usize| {
+                let (wx, wy) = windows[i][k].bbox().centre();
+                (wx - bx).hypot(wy - by)
+            };
+            let nearest = winners.iter().map(|&i| off(i)).fold(f32::INFINITY, f32::min);
+            winners.retain(|&i| off(i) <= nearest + 1.0);
+        }
         for &i in &winners {
             out[k * max_objects + i] = 1.0 / winners.len() as f32;
         }
@@ -293,10 +307,17 @@ mod tests {
         for k in 0..4 {
             assert_eq!(&t[k * 3..k * 3 + 3], &[1.0, 0.0, 0.0]);
         }
-        // Two slots equally good share the target; nobody good: not supervised.
+        // Two slots equally good share the target.
         let windows = vec![windows[0].clone(), windows[0].clone()];
         targets(&truth, 0, &windows, Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
         assert_eq!(&t[..3], &[0.5, 0.5, 0.0]);
+        // Both hold the whole target, but slot 1's window is off its centre: slot 0 wins.
+        let shifted: Vec<Window> =
+            windows[0].iter().map(|w| Window { x: w.x + 100, ..*w }).collect();
+        let windows = vec![windows[0].clone(), shifted];
+        targets(&truth, 0, &windows, Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        assert_eq!(&t[..3], &[1.0, 0.0, 0.0]);
+        // Nobody good: not supervised.
         targets(&truth, 0, &[vec![far; 4]], Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
         assert_eq!(m, vec![0.0; 4]);
     }

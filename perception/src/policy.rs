@@ -176,6 +176,27 @@ fn live<'a>(ctx: &PlanContext<'a>) -> impl Iterator<Item = &'a Track> {
     ctx.tracks.iter().filter(|t| t.time_since_update <= 2)
 }
 
+/// The track that continues a followed target: of `candidates` (of `class`, when known), the
+/// one whose box (`frame_box`) overlaps `reference` most, ties broken by centre distance.
+/// `FollowPolicy` and the learned policy's conditioning share it.
+pub(crate) fn continuing_track<'a>(
+    candidates: impl Iterator<Item = &'a Track>,
+    reference: &BBox,
+    class: Option<u32>,
+    frame_box: impl Fn(&Track) -> BBox,
+) -> Option<&'a Track> {
+    let distance = |b: &BBox| {
+        let ((ax, ay), (bx, by)) = (b.centre(), reference.centre());
+        (ax - bx).hypot(ay - by)
+    };
+    candidates.filter(|t| class.is_none_or(|c| t.class == c)).max_by(|a, b| {
+        let (ba, bb) = (frame_box(a), frame_box(b));
+        ba.iou(reference)
+            .total_cmp(&bb.iou(reference))
+            .then(distance(&bb).total_cmp(&distance(&ba)))
+    })
+}
+
 /// The ROI stays at one point of the field of view (the centre by default).
 #[derive(Debug, Clone)]
 pub struct FixedPolicy {
@@ -430,22 +451,13 @@ impl Policy for FollowPolicy {
     fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
         out.clear();
         let g = ctx.geometry;
-        let distance = |t: &Track, b: &BBox| {
-            let (ax, ay) = g.to_sensor(&t.bbox()).centre();
-            let (bx, by) = b.centre();
-            (ax - bx).hypot(ay - by)
-        };
         let mut track = self.target.and_then(|id| ctx.tracks.iter().find(|t| t.id == id));
         if track.is_none() {
             let (reference, class) = match self.last {
                 Some((b, c)) => (b, Some(c)),
                 None => (self.initial, None),
             };
-            track = live(ctx).filter(|t| class.is_none_or(|c| t.class == c)).max_by(|a, b| {
-                let ia = g.to_sensor(&a.bbox()).iou(&reference);
-                let ib = g.to_sensor(&b.bbox()).iou(&reference);
-                ia.total_cmp(&ib).then(distance(b, &reference).total_cmp(&distance(a, &reference)))
-            });
+            track = continuing_track(live(ctx), &reference, class, |t| g.to_sensor(&t.bbox()));
         }
         match track {
             Some(t) => {

@@ -182,6 +182,7 @@ impl Policy for LearnedPolicy {
         let image =
             (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
         let mut batch = std::mem::take(&mut self.batch);
+        self.builder.follow_condition(ctx.tracks, image);
         self.builder.build(ctx.source_sequence, ctx.tracks, image, &mut batch);
         let shape = self.net.shape();
         let used = batch.ids.len();

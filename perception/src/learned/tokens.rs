@@ -86,6 +86,15 @@ pub struct TokenBuilder {
     shape: TokenShape,
     memory: HashMap<u64, VecDeque<FrameFeatures>>,
     cond: Vec<f32>,
+    anchor: Option<Anchor>,
+}
+
+/// The conditioned target as the tracker keeps it: the track it was last found as, that
+/// track's box and class (none before the first [`TokenBuilder::follow_condition`]).
+#[derive(Debug, Clone, Copy)]
+struct Anchor {
+    track: Option<(u64, u32)>,
+    reference: BBox,
 }
 
 fn normalised(b: &BBox, w: f32, h: f32) -> [f32; 4] {
@@ -96,7 +105,7 @@ fn normalised(b: &BBox, w: f32, h: f32) -> [f32; 4] {
 impl TokenBuilder {
     /// An empty builder for models of `shape`.
     pub fn new(shape: TokenShape) -> Self {
-        Self { shape, memory: HashMap::new(), cond: vec![0.0; shape.cond_len()] }
+        Self { shape, memory: HashMap::new(), cond: vec![0.0; shape.cond_len()], anchor: None }
     }
 
     /// The shapes.
@@ -169,13 +178,39 @@ impl TokenBuilder {
     /// its box (pixels of the detector's image of size `image`), or none.
     pub fn set_condition(&mut self, target: Option<(&[f32], BBox)>, image: (f32, f32)) {
         self.cond.fill(0.0);
+        self.anchor = None;
         if let Some((features, b)) = target {
             let g = self.shape.global_dim;
             let n = features.len().min(g);
             self.cond[..n].copy_from_slice(&features[..n]);
             self.cond[g..g + 4].copy_from_slice(&normalised(&b, image.0, image.1));
             self.cond[g + 4] = 1.0;
+            self.anchor = Some(Anchor { track: None, reference: b });
         }
+    }
+
+    /// Moves the conditioning token's box to where the tracker now has the target: the track
+    /// it was found as before while that track lives, else the live track (of the same class)
+    /// that overlaps its last box most, as the `follow` policy finds it. The features stay
+    /// those of the initial location. Without a condition, or with no live track, nothing
+    /// changes. Called before each [`build`](Self::build); returns the target's track id.
+    pub fn follow_condition(&mut self, tracks: &[Track], image: (f32, f32)) -> Option<u64> {
+        let anchor = self.anchor.as_mut()?;
+        let live = || tracks.iter().filter(|t| t.time_since_update <= MAX_TOKEN_GAP);
+        let found = anchor.track.and_then(|(id, _)| live().find(|t| t.id == id)).or_else(|| {
+            crate::policy::continuing_track(
+                live(),
+                &anchor.reference,
+                anchor.track.map(|(_, class)| class),
+                Track::bbox,
+            )
+        })?;
+        let b = found.bbox();
+        anchor.track = Some((found.id, found.class));
+        anchor.reference = b;
+        let g = self.shape.global_dim;
+        self.cond[g..g + 4].copy_from_slice(&normalised(&b, image.0, image.1));
+        Some(found.id)
     }
 
     /// The tracks that get a slot at planning time, in slot order: matched within the last
@@ -290,6 +325,40 @@ mod tests {
         );
         b.build(5, tracker.tracks(), (100.0, 100.0), &mut out);
         assert_eq!(out.cond, vec![1.0, 2.0, 3.0, 0.05, 0.1, 0.1, 0.2, 1.0]);
+    }
+
+    #[test]
+    fn the_condition_box_follows_the_target_track_and_its_features_stay() {
+        let mut tracker = Tracker::new(TrackerConfig { min_hits: 1, ..TrackerConfig::default() });
+        let mut b = TokenBuilder::new(SHAPE);
+        let image = (100.0, 100.0);
+        assert_eq!(b.follow_condition(tracker.tracks(), image), None, "no condition: no target");
+        // Two players of one class; the target starts at x = 10 and walks right, past where
+        // the other one started (x = 40), while the other walks left.
+        let dets = |f: u64| {
+            let f = f as f32;
+            vec![
+                Detection::new(BBox::from_xywh(10.0 + 4.0 * f, 20.0, 10.0, 20.0), 1, 0.9),
+                Detection::new(BBox::from_xywh(40.0 - 4.0 * f, 60.0, 10.0, 20.0), 1, 0.9),
+            ]
+        };
+        b.set_condition(Some((&[1.0, 2.0, 3.0], BBox::from_xywh(10.0, 20.0, 10.0, 20.0))), image);
+        let mut target = None;
+        for f in 0..12u64 {
+            tracker.update(f, &dets(f));
+            target = b.follow_condition(tracker.tracks(), image);
+        }
+        let t = tracker.tracks().iter().find(|t| Some(t.id) == target).unwrap();
+        let (cx, _) = t.bbox().centre();
+        assert!((cx - (15.0 + 44.0)).abs() < 1.0, "the target track, now at x {cx}");
+        let mut out = TokenBatch::default();
+        b.build(11, tracker.tracks(), image, &mut out);
+        assert_eq!(&out.cond[..3], &[1.0, 2.0, 3.0], "the initial features stay");
+        assert!((out.cond[3] - cx / 100.0).abs() < 1e-6, "the box is the track's: {:?}", out.cond);
+        assert_eq!(out.cond[7], 1.0);
+        // Unconditioned again: the box no longer moves.
+        b.set_condition(None, image);
+        assert_eq!(b.follow_condition(tracker.tracks(), image), None);
     }
 
     #[test]
