@@ -190,8 +190,9 @@ impl TokenBuilder {
     }
 
     /// Moves the conditioning token's box to where the tracker now has the target: the track
-    /// it was found as before while that track lives, else the live track (of the same class)
-    /// that overlaps its last box most, as the `follow` policy finds it. The features stay
+    /// it was found as before while that track is matched within [`MAX_TOKEN_GAP`] frames
+    /// (the tracks that get tokens), else the one of those (of the same class) that overlaps
+    /// its last box most, as the `follow` policy finds it (which keeps a coasting track longer). The features stay
     /// those of the initial location. Without a condition, or with no live track, nothing
     /// changes. Called before each [`build`](Self::build); returns the target's track id.
     pub fn follow_condition(&mut self, tracks: &[Track], image: (f32, f32)) -> Option<u64> {
