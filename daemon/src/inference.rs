@@ -10,17 +10,14 @@ use std::time::Duration;
 
 use crossbeam_channel::{Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
-use fovea_perception::detector::{FrameFormat, FrameView, YoloDetector};
+use fovea_perception::detector::YoloDetector;
 use fovea_perception::learned::{roi_align, roi_align_len};
 use fovea_shm::wire::WireDetection;
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic};
 
 use crate::policy::DetectedFrame;
-use crate::shared::{Shared, Stage, frame_subscriber_when_ready};
+use crate::shared::{Shared, Stage, frame_subscriber_when_ready, frame_view};
 use crate::shutdown::Shutdown;
-
-const GREY: u32 = u32::from_le_bytes(*b"GREY");
-const RGB3: u32 = u32::from_le_bytes(*b"RGB3");
 
 /// Everything the inference thread needs.
 pub struct InferenceStage {
@@ -73,25 +70,14 @@ impl InferenceStage {
                 continue;
             };
             let (h, pixels) = frame.parts();
-            let format = match h.pixel_format {
-                RGB3 => FrameFormat::Rgb24,
-                GREY => FrameFormat::Grey8,
-                other => {
-                    if !std::mem::replace(&mut warned, true) {
-                        tracing::warn!(
-                            fourcc = other,
-                            "the detector cannot read this pixel format"
-                        );
-                    }
-                    continue;
+            let Some(view) = frame_view(h, pixels) else {
+                if !std::mem::replace(&mut warned, true) {
+                    tracing::warn!(
+                        fourcc = h.pixel_format,
+                        "the detector cannot read this pixel format"
+                    );
                 }
-            };
-            let view = FrameView {
-                data: pixels,
-                width: h.width,
-                height: h.height,
-                stride: h.stride as usize,
-                format,
+                continue;
             };
             let t0 = monotonic_ns();
             if let Err(e) = self.detector.detect(&view, &mut dets) {

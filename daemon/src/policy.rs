@@ -13,7 +13,6 @@ use std::time::Duration;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
 use fovea_drivers::{PixelRect, RoiSchedule, RoiTarget};
-use fovea_perception::detector::{FrameFormat, FrameView};
 use fovea_perception::learned::{LearnedPolicy, RoiEncoder, crop_resized, objects_in_window};
 use fovea_perception::policy::{
     FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
@@ -24,7 +23,7 @@ use fovea_scene::{ObjectClass, Scene, SceneConfig};
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic, TracksMsg, WireRect, WireTrack};
 
 use crate::config::{OracleTarget, PolicyConfig, PolicyKind};
-use crate::shared::{Shared, Stage, frame_subscriber_when_ready};
+use crate::shared::{Shared, Stage, frame_subscriber_when_ready, frame_view};
 use crate::shutdown::Shutdown;
 
 /// One FFoV frame's detections, from the inference thread.
@@ -180,19 +179,21 @@ impl PolicyStage {
             }
             None => None,
         };
-        // Without a detector, the FFoV stream is the frame clock; the capture thread creates it.
-        let ffov = if self.detections.is_none() {
-            match frame_subscriber_when_ready(
+        // The capture thread creates the frame streams; `None`: shutdown came first.
+        let when_ready = |topic| {
+            frame_subscriber_when_ready(
                 &shm,
                 &self.camera,
-                Topic::Ffov,
+                topic,
                 &self.shared,
                 Stage::Policy,
                 &self.shutdown,
-            )? {
-                Some(s) => Some(s),
-                None => return Ok(()),
-            }
+            )
+        };
+        // Without a detector, the FFoV stream is the frame clock.
+        let ffov = if self.detections.is_none() {
+            let Some(s) = when_ready(Topic::Ffov)? else { return Ok(()) };
+            Some(s)
         } else {
             None
         };
@@ -206,17 +207,10 @@ impl PolicyStage {
         }
         // The learned policy reads crops of tracked objects out of the ROI stream.
         let roi = match self.policy {
-            Planner::Learned(_) => match frame_subscriber_when_ready(
-                &shm,
-                &self.camera,
-                Topic::Roi,
-                &self.shared,
-                Stage::Policy,
-                &self.shutdown,
-            )? {
-                Some(s) => Some(s),
-                None => return Ok(()),
-            },
+            Planner::Learned(_) => {
+                let Some(s) = when_ready(Topic::Roi)? else { return Ok(()) };
+                Some(s)
+            }
             Planner::Heuristic(_) => None,
         };
         let mut crop_errors = 0u64;
@@ -395,21 +389,12 @@ fn observe_roi(
     if r.width == 0 || r.height == 0 || h.sequence < last {
         return Ok(());
     }
-    let format = match h.pixel_format {
-        x if x == u32::from_le_bytes(*b"RGB3") => FrameFormat::Rgb24,
-        x if x == u32::from_le_bytes(*b"GREY") => FrameFormat::Grey8,
-        _ => return Ok(()),
+    let Some(view) = frame_view(h, pixels) else {
+        return Ok(());
     };
     let window =
         fovea_perception::policy::Window { x: r.x, y: r.y, width: r.width, height: r.height };
     let (sx, sy) = (h.width as f32 / r.width as f32, h.height as f32 / r.height as f32);
-    let view = FrameView {
-        data: pixels,
-        width: h.width,
-        height: h.height,
-        stride: h.stride as usize,
-        format,
-    };
     let ahead = u32::try_from(h.sequence - last).unwrap_or(u32::MAX);
     let inside: Vec<(u64, BBox)> =
         objects_in_window(tracker.tracks(), &window, g.track_to_sensor, ahead)

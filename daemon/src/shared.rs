@@ -211,6 +211,27 @@ impl Shared {
     }
 }
 
+/// A frame in shared memory as the perception code reads it, in place: `None` when its pixel
+/// format is one the detector and the ROI encoder cannot read (neither RGB24 nor GREY8).
+pub fn frame_view<'a>(
+    h: &fovea_shm::FrameHeader,
+    pixels: &'a [u8],
+) -> Option<fovea_perception::detector::FrameView<'a>> {
+    use fovea_perception::detector::FrameFormat;
+    let format = match h.pixel_format {
+        x if x == u32::from_le_bytes(*b"RGB3") => FrameFormat::Rgb24,
+        x if x == u32::from_le_bytes(*b"GREY") => FrameFormat::Grey8,
+        _ => return None,
+    };
+    Some(fovea_perception::detector::FrameView {
+        data: pixels,
+        width: h.width,
+        height: h.height,
+        stride: h.stride as usize,
+        format,
+    })
+}
+
 /// Subscribes to `topic` of `camera` once the capture thread has created it, beating `stage`
 /// while it waits; `None` when shutdown was requested first.
 ///
