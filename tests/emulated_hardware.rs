@@ -1,6 +1,8 @@
 //! The drivers against real kernel devices in an emulated machine: `tests/emulated/run.sh`
 //! boots Debian's stock kernel under qemu (TCG) with `vivid` and `dummy_hcd` + FunctionFS and
-//! runs, inside it, fovead on vivid's `/dev/video0` (`v4l2`), fovead's rusb driver against
+//! runs, inside it, fovead on vivid's `/dev/video0` (`v4l2`: webcam input, ROI cropped in
+//! software; `v4l2-hwcrop`: S-Video input, ROI cropped by vivid through the selection API and
+//! checked against the FFoV's pixels), fovead's rusb driver against
 //! `fovea-gadget` (`usb`), and a hot-unplug and replug of the gadget during streaming
 //! (`hotplug`); each guest scenario is checked by `fovea-emu-check`. The scripts install qemu
 //! and download the kernel package themselves; a missing tool or a failed boot fails the test.
@@ -67,6 +69,11 @@ fn scenario(name: &str) {
 #[test]
 fn v4l2_driver_on_vivid_streams_consecutive_frames_with_planned_rois() {
     scenario("v4l2");
+}
+
+#[test]
+fn v4l2_driver_crops_the_roi_in_hardware_where_vivid_can() {
+    scenario("v4l2-hwcrop");
 }
 
 #[test]

@@ -69,6 +69,8 @@ struct Report {
     camera: String,
     elapsed_s: f64,
     streams: Vec<StreamReport>,
+    /// Where the latest ROI frame was cropped (`hardware`, `software`; `None`: not said).
+    roi_crop: Option<&'static str>,
     daemon: Option<DaemonReport>,
 }
 
@@ -113,6 +115,18 @@ fn report(name: &'static str, w: &mut StreamWindow, secs: f64) -> StreamReport {
     r
 }
 
+/// Where an ROI frame was cropped, from its header flags.
+fn crop_path(flags: u32) -> Option<&'static str> {
+    use fovea_shm::wire::frame_flags as f;
+    if flags & f::CROP_HARDWARE != 0 {
+        Some("hardware")
+    } else if flags & f::CROP_SOFTWARE != 0 {
+        Some("software")
+    } else {
+        None
+    }
+}
+
 fn state_name(code: u32) -> &'static str {
     match code {
         0 => "starting",
@@ -138,6 +152,7 @@ pub fn run(
     let start = Instant::now();
     let mut windows = [StreamWindow::default(), StreamWindow::default()];
     let mut daemon: Option<Stats> = None;
+    let mut roi_crop = None;
     let mut window_start = Instant::now();
     loop {
         let fired = wait_any(&[&ffov, &roi, &stats], Duration::from_millis(100))?;
@@ -148,6 +163,9 @@ pub fn run(
             }
             while let Some(frame) = sub.try_next()? {
                 let h = frame.header();
+                if i == 1 {
+                    roi_crop = crop_path(h.flags).or(roi_crop);
+                }
                 let delay = windows[i].plan_delay(h);
                 windows[i].add(h.sequence, now.saturating_sub(h.capture_timestamp_ns), delay);
             }
@@ -166,6 +184,7 @@ pub fn run(
                     report("ffov", &mut windows[0], secs),
                     report("roi", &mut windows[1], secs),
                 ],
+                roi_crop,
                 daemon: daemon.map(|s| DaemonReport {
                     state: state_name(s.state),
                     driver: s.driver_name(),
@@ -223,10 +242,11 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
     }
     match &r.daemon {
         Some(d) => println!(
-            "  daemon: {} | driver {} format {} | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+            "  daemon: {} | driver {} format {} crop {} | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
             d.state,
             if d.driver.is_empty() { "?" } else { &d.driver },
             d.device_format.as_deref().unwrap_or("as streamed"),
+            r.roi_crop.unwrap_or("?"),
             d.last_sequence,
             d.dropped,
             d.corrupt,

@@ -93,11 +93,17 @@ struct RawV4l2 {
     device: PathBuf,
     format: String,
     buffers: u32,
+    crop: String,
 }
 
 impl Default for RawV4l2 {
     fn default() -> Self {
-        Self { device: "/dev/video0".into(), format: "auto".into(), buffers: 4 }
+        Self {
+            device: "/dev/video0".into(),
+            format: "auto".into(),
+            buffers: 4,
+            crop: "auto".into(),
+        }
     }
 }
 
@@ -378,6 +384,8 @@ pub enum DriverConfig {
         format: Option<fovea_drivers::soft::SourceFormat>,
         /// mmap buffers.
         buffers: u32,
+        /// Where the ROI is cropped.
+        crop: fovea_drivers::soft::CropMode,
     },
     /// Recorded footage (image folder or Y4M file), foveated in software.
     Replay {
@@ -885,11 +893,19 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
                     format!("must be 2..=32, got {}", s.v4l2.buffers),
                 ));
             }
+            let crop = fovea_drivers::soft::CropMode::from_name(&s.v4l2.crop).ok_or_else(|| {
+                ConfigError::key(
+                    file,
+                    "sensor.v4l2.crop",
+                    format!("unknown crop {:?}; use auto, software or hardware", s.v4l2.crop),
+                )
+            })?;
             DriverConfig::V4l2 {
                 device: s.v4l2.device.clone(),
                 size: sensor_size.unwrap_or((640, 480)),
                 format,
                 buffers: s.v4l2.buffers,
+                crop,
             }
         }
         "replay" => {
@@ -1458,6 +1474,11 @@ mod tests {
                 "[sensor]\ndriver = \"v4l2\"\n[sensor.v4l2]\nformat = \"nv12\"\n",
                 "sensor.v4l2.format",
                 "unknown format",
+            ),
+            (
+                "[sensor]\ndriver = \"v4l2\"\n[sensor.v4l2]\ncrop = \"gpu\"\n",
+                "sensor.v4l2.crop",
+                "unknown crop",
             ),
             (
                 "[sensor.replay]\npacing = \"fast\"\npath = \"x\"\n[sensor]\ndriver = \"replay\"\n",

@@ -163,7 +163,7 @@ pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonE
             Ok(Box::new(sensor))
         }
         DriverConfig::Usb { vid, pid, serial } => open_usb(*vid, *pid, serial.clone(), options),
-        DriverConfig::V4l2 { device, size, format, buffers } => {
+        DriverConfig::V4l2 { device, size, format, buffers, crop } => {
             let settings = fovea_driver_v4l2::V4l2Settings {
                 device: device.clone(),
                 width: size.0,
@@ -177,7 +177,7 @@ pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonE
             let driver = format!("v4l2 {}", device.display());
             let source = fovea_driver_v4l2::V4l2Source::open(settings)
                 .map_err(|source| DaemonError::Sensor { driver, source })?;
-            Ok(Box::new(SoftSensor::new(source)))
+            Ok(Box::new(SoftSensor::with_crop(source, *crop)))
         }
         DriverConfig::Replay { path, pacing, fps, looping } => {
             let settings = ReplaySettings {
@@ -335,6 +335,14 @@ pub fn run_with(
         fovea_shm::wire::Stats::driver_field(driver_name),
         info.device_format.unwrap_or([0; 4]),
     ));
+    // Waiting for plans between frames helps where a frame's ROI is fixed when it is
+    // captured; a sensor that reads each ROI on demand takes the latest plan anyway, and its
+    // device paces the reads.
+    let frame_period = match &config.driver {
+        _ if sensor.reads_roi_on_demand() => None,
+        DriverConfig::Mock { pacing: fovea_drivers::usb::Pacing::FreeRunning, .. } => None,
+        _ => Some(Duration::from_secs_f64(1.0 / streams.fps)),
+    };
     let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
     let (det_tx, det_rx) = crossbeam_channel::bounded(8);
     let capture = CaptureStage {
@@ -345,10 +353,7 @@ pub fn run_with(
         sensor,
         streams,
         plans: plan_rx,
-        frame_period: match &config.driver {
-            DriverConfig::Mock { pacing: fovea_drivers::usb::Pacing::FreeRunning, .. } => None,
-            _ => Some(Duration::from_secs_f64(1.0 / streams.fps)),
-        },
+        frame_period,
         shared: Arc::clone(&shared),
         shutdown: shutdown.clone(),
     };

@@ -1,14 +1,15 @@
 #!/bin/bash
-# run.sh usb|hotplug|v4l2|all: builds what the emulated-hardware scenarios need, packs one
-# initramfs per scenario (build-initramfs.sh) and boots it (run-qemu.sh); one boot each.
-#   usb      scenario-usb.sh: fovead (rusb) <- dummy_hcd/FunctionFS <- fovea-gadget
-#   hotplug  scenario-hotplug.sh: the same with a UDC unbind/bind (hot-unplug, replug)
-#   v4l2     scenario-v4l2.sh: fovead against vivid's /dev/video0
-#   all      the three in turn
+# run.sh usb|hotplug|v4l2|v4l2-hwcrop|all: builds what the emulated-hardware scenarios need,
+# packs one initramfs per scenario (build-initramfs.sh) and boots it (run-qemu.sh); one boot each.
+#   usb          scenario-usb.sh: fovead (rusb) <- dummy_hcd/FunctionFS <- fovea-gadget
+#   hotplug      scenario-hotplug.sh: the same with a UDC unbind/bind (hot-unplug, replug)
+#   v4l2         scenario-v4l2.sh: fovead against vivid's /dev/video0 (webcam input, software crop)
+#   v4l2-hwcrop  scenario-v4l2-hwcrop.sh: the same on vivid's HDMI input, cropping in hardware
+#   all          the four in turn
 # Binaries: built with `cargo build --workspace --bins` (the same build as scripts/test.sh,
 # fovea_system_tests` into $CARGO_TARGET_DIR (default <repo>/target) and taken from its
 # debug/ folder, unless FOVEA_BIN_DIR names a folder that already holds fovead,
-# fovea-gadget and fovea-emu-check (then nothing is built).
+# fovea-gadget, fovea-emu-check and fovea-v4l2-ctl (then nothing is built).
 # Every tests/emulated/fovead-NAME.toml is installed as /etc/fovea/NAME.toml, configs/ as
 # /etc/fovea/configs, lib-fovea.sh as /lib-fovea.sh.
 # Environment: FOVEA_EMU_CACHE (kernel cache and logs, default <repo>/target/emulated).
@@ -22,8 +23,8 @@ cache_dir=${FOVEA_EMU_CACHE:-"$repo_root/target/emulated"}
 usage() { awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0" >&2; exit 3; }
 [ "$#" -eq 1 ] || usage
 case "$1" in
-    usb|hotplug|v4l2) scenarios=("$1") ;;
-    all) scenarios=(usb hotplug v4l2) ;;
+    usb|hotplug|v4l2|v4l2-hwcrop) scenarios=("$1") ;;
+    all) scenarios=(usb hotplug v4l2 v4l2-hwcrop) ;;
     *) usage ;;
 esac
 
@@ -33,7 +34,7 @@ else
     (cd "$repo_root" && cargo build --workspace --bins)
     bin_dir=${CARGO_TARGET_DIR:-"$repo_root/target"}/debug
 fi
-for b in fovead fovea fovea-gadget fovea-emu-check; do
+for b in fovead fovea fovea-gadget fovea-emu-check fovea-v4l2-ctl; do
     [ -x "$bin_dir/$b" ] || { echo "run.sh: error: $bin_dir/$b missing" >&2; exit 3; }
 done
 
@@ -41,7 +42,7 @@ done
 mkdir -p "$cache_dir/logs" "$cache_dir/bin"
 # Debug builds carry ~600 MB of debug info (fovead links tract): strip copies, or the
 # initramfs does not fit the guest's memory.
-for b in fovead fovea fovea-gadget fovea-emu-check; do
+for b in fovead fovea fovea-gadget fovea-emu-check fovea-v4l2-ctl; do
     strip --strip-debug -o "$cache_dir/bin/$b" "$bin_dir/$b"
 done
 
@@ -63,12 +64,16 @@ for s in "${scenarios[@]}"; do
     scenario_timeout=150 boot_timeout=240
     [ "$s" = hotplug ] && scenario_timeout=100 boot_timeout=120
     # The V4L2 scenario wants vivid's webcam input first (input 0, the one opened by default:
-    # it takes frame rates through VIDIOC_S_PARM) and an HDMI input second.
+    # it takes frame rates through VIDIOC_S_PARM) and an HDMI input second; v4l2-hwcrop wants
+    # one S-Video input (crop, compose and scaler, PAL at 25 frames/s: HDMI's 720p60 is more
+    # readouts than a TCG guest serves with one buffer in flight).
     vivid=()
     [ "$s" = v4l2 ] && vivid=(--vivid-opts "n_devs=1 node_types=0x1 num_inputs=2 input_types=0x0c")
+    [ "$s" = v4l2-hwcrop ] && vivid=(--vivid-opts "n_devs=1 node_types=0x1 num_inputs=1 input_types=0x02")
     "$here/build-initramfs.sh" --cache "$cache_dir" --out "$initrd" --scenario "$script" \
         --bin "$cache_dir/bin/fovead" --bin "$cache_dir/bin/fovea-gadget" \
         --bin "$cache_dir/bin/fovea-emu-check" --bin "$cache_dir/bin/fovea" \
+        --bin "$cache_dir/bin/fovea-v4l2-ctl" \
         "${vivid[@]}" "${extra[@]}" --scenario-timeout "$scenario_timeout"
     start=$(date +%s.%N)
     set +e

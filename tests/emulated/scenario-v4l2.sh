@@ -25,6 +25,6 @@ rc=$?
 emu_log "checker exited $rc after $(awk -v a="$t0" -v b="$(cut -d' ' -f1 /proc/uptime)" 'BEGIN { printf "%.1f", b - a }') s"
 stat=$(fovea stat --camera cam0 --duration 1.5 --interval 1 2>&1)
 echo "$stat"
-echo "$stat" | grep -q "driver v4l2 format YUYV" || { emu_log "fovea stat does not report driver v4l2 / YUYV"; rc=1; }
+echo "$stat" | grep -q "driver v4l2 format YUYV crop software" || { emu_log "fovea stat does not report driver v4l2 / YUYV / crop software"; rc=1; }
 fovea_down
 exit "$rc"

@@ -405,6 +405,14 @@ pub trait Sensor {
 
     /// Cumulative counters.
     fn counters(&self) -> SensorCounters;
+
+    /// Whether each ROI is read out only when [`read_frame`](Sensor::read_frame) asks for it
+    /// (a V4L2 device cropping in hardware): a plan scheduled before that call still commands
+    /// it, so the caller need not wait for plans between frames. `false` (the default): the
+    /// ROI of a frame is fixed when the frame is captured.
+    fn reads_roi_on_demand(&self) -> bool {
+        false
+    }
 }
 
 impl<S: Sensor + ?Sized> Sensor for Box<S> {
@@ -431,5 +439,8 @@ impl<S: Sensor + ?Sized> Sensor for Box<S> {
     }
     fn counters(&self) -> SensorCounters {
         (**self).counters()
+    }
+    fn reads_roi_on_demand(&self) -> bool {
+        (**self).reads_roi_on_demand()
     }
 }

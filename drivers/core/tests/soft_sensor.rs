@@ -1,13 +1,14 @@
 //! The software-foveated sensor over an in-memory frame source, and the replay source over
 //! files written here: FFoV is the box average, ROI the exact crop the schedule names, gaps are
-//! drops, sequences continue across reconnects, damaged input loses one frame.
+//! drops, sequences continue across reconnects, damaged input loses one frame; with a source
+//! that windows in hardware, each frame is two readouts and the ROI is the device's crop.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use std::collections::VecDeque;
 
 use fovea_drivers::replay::{ReplayPacing, ReplaySettings, ReplaySource};
 use fovea_drivers::soft::{
-    Captured, FrameSource, FrameStore, SoftSensor, SourceFormat, SourceInfo,
+    Captured, CropMode, FrameSource, FrameStore, SoftSensor, SourceFormat, SourceInfo,
 };
 use fovea_drivers::{
     ErrorKind, PixelFormat, PixelRect, RoiSchedule, RoiTarget, Sensor, SensorError, StreamConfig,
@@ -133,6 +134,176 @@ fn ffov_is_the_box_average_and_roi_the_exact_crop() {
         targets: vec![RoiTarget { sequence: 2, rect: PixelRect::new(14, 0, 4, 2) }],
     };
     assert!(s.schedule(&bad).is_err());
+}
+
+/// A device that crops and scales in hardware: each capture reads the window set last (the
+/// whole 16x8 frame scaled to 4x2 by 4x4 averages, or a 4x2 crop), with a device sequence that
+/// skips where `lost` says.
+struct WindowingCamera {
+    info: SourceInfo,
+    out: Option<(u32, u32)>,
+    window: PixelRect,
+    next_sequence: u64,
+    lost: VecDeque<u64>,
+    /// (window set, device sequence) of each capture.
+    log: Vec<(PixelRect, u64)>,
+}
+
+impl FrameSource for WindowingCamera {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+    fn start(&mut self) -> Result<(), SensorError> {
+        Ok(())
+    }
+    fn stop(&mut self) -> Result<(), SensorError> {
+        Ok(())
+    }
+    fn capture(&mut self, store: &mut FrameStore) -> Result<Captured, SensorError> {
+        let seq = self.next_sequence + self.lost.pop_front().unwrap_or(0);
+        self.next_sequence = seq + 1;
+        let full = pattern(seq);
+        let px = |x: u32, y: u32, c: u32| u32::from(full[((y * W + x) * 3 + c) as usize]);
+        let w = self.window;
+        let mut out = Vec::new();
+        match self.out {
+            None => out = full.clone(),
+            Some((ow, oh)) if (w.width, w.height) == (ow, oh) => {
+                for y in 0..oh {
+                    for x in 0..ow {
+                        out.extend((0..3).map(|c| px(w.x + x, w.y + y, c) as u8));
+                    }
+                }
+            }
+            Some((ow, oh)) => {
+                let (fx, fy) = (w.width / ow, w.height / oh);
+                for y in 0..oh {
+                    for x in 0..ow {
+                        for c in 0..3 {
+                            let sum: u32 = (0..fy)
+                                .flat_map(|j| (0..fx).map(move |i| (i, j)))
+                                .map(|(i, j)| px(w.x + x * fx + i, w.y + y * fy + j, c))
+                                .sum();
+                            out.push((sum / (fx * fy)) as u8);
+                        }
+                    }
+                }
+            }
+        }
+        let (ow, oh) = self.out.unwrap_or((W, H));
+        store.load(&out, ow, oh, 0, SourceFormat::Rgb24).unwrap();
+        self.log.push((w, seq));
+        Ok(Captured { sequence: seq, timestamp_ns: seq * 1000 })
+    }
+    fn reconnect(&mut self) -> Result<(), SensorError> {
+        Ok(())
+    }
+    fn enable_windowing(&mut self, out: (u32, u32)) -> Result<(), String> {
+        self.out = Some(out);
+        Ok(())
+    }
+    fn disable_windowing(&mut self) -> Result<(), SensorError> {
+        self.out = None;
+        Ok(())
+    }
+    fn set_window(&mut self, window: PixelRect) -> Result<PixelRect, SensorError> {
+        assert!(self.out.is_some(), "set_window without windowing");
+        self.window = window;
+        Ok(window)
+    }
+}
+
+fn windowing_camera(lost: Vec<u64>) -> WindowingCamera {
+    WindowingCamera {
+        info: SourceInfo {
+            driver: "fake",
+            model: "windowing camera".into(),
+            serial: String::new(),
+            width: W,
+            height: H,
+            fps: 30.0,
+            format: SourceFormat::Rgb24,
+        },
+        out: None,
+        window: PixelRect::new(0, 0, W, H),
+        next_sequence: 0,
+        lost: lost.into(),
+        log: Vec::new(),
+    }
+}
+
+#[test]
+fn hardware_windowing_reads_each_frame_as_an_ffov_then_an_roi_readout() {
+    let mut s = SoftSensor::with_crop(windowing_camera(vec![0, 0, 0, 0, 3]), CropMode::Auto);
+    let applied = s.configure(&config()).unwrap();
+    assert!(s.hardware_crop(), "{}", s.crop_note());
+    assert_eq!(applied.fps, 15.0, "two readouts per frame share the device's 30/s");
+    s.start().unwrap();
+    let mut sink = VecSink::default();
+    let ffov = s.read_frame(&mut sink).unwrap();
+    assert_eq!((ffov.stream, ffov.sequence, ffov.driver_sequence), (StreamKind::Ffov, 0, 0));
+    assert_eq!(ffov.window, PixelRect::new(0, 0, W, H));
+    // The device's own scaling: output pixel (0, 0) = the mean of x 0..4, y 0..4.
+    assert_eq!(&sink.ffov[..3], &[15, 30, 7]);
+    assert_eq!(ffov.flags & (flags::CROP_HARDWARE | flags::CROP_SOFTWARE), 0);
+    let plan = RoiSchedule {
+        plan_id: 3,
+        source_sequence: 0,
+        targets: vec![RoiTarget { sequence: 1, rect: PixelRect::new(12, 6, 4, 2) }],
+    };
+    s.schedule(&plan).unwrap();
+    let roi = s.read_frame(&mut sink).unwrap();
+    assert_eq!((roi.stream, roi.sequence, roi.driver_sequence), (StreamKind::Roi, 0, 1));
+    assert_eq!(roi.flags & flags::CROP_HARDWARE, flags::CROP_HARDWARE);
+    assert_eq!(roi.flags & flags::CROP_SOFTWARE, 0);
+    assert_eq!(roi.window, PixelRect::new(6, 3, 4, 2), "the default window, centred");
+    // Frame 1: the FFoV readout, then the plan's window, read by the device (readout 3).
+    assert_eq!(s.read_frame(&mut sink).unwrap().sequence, 1);
+    let roi = s.read_frame(&mut sink).unwrap();
+    assert_eq!((roi.sequence, roi.plan_id, roi.driver_sequence), (1, 3, 3));
+    assert_eq!(roi.window, PixelRect::new(12, 6, 4, 2));
+    let full = pattern(3);
+    for row in 0..2 {
+        let start = (((6 + row) * W + 12) * 3) as usize;
+        assert_eq!(&sink.roi[(row * 12) as usize..][..12], &full[start..start + 12]);
+    }
+    // Three readouts lost before frame 2's FFoV readout: two frames' worth, dropped.
+    let m = s.read_frame(&mut sink).unwrap();
+    assert_eq!((m.stream, m.sequence, m.driver_sequence), (StreamKind::Ffov, 4, 7));
+    assert_eq!(s.counters().dropped, 2);
+    // Every readout used the window set just before it.
+    let windows: Vec<_> = s.source().log.iter().map(|&(w, _)| w).collect();
+    let (whole, centre, planned) =
+        (PixelRect::new(0, 0, W, H), PixelRect::new(6, 3, 4, 2), PixelRect::new(12, 6, 4, 2));
+    assert_eq!(windows, [whole, centre, whole, planned, whole]);
+}
+
+#[test]
+fn hardware_windowing_needs_one_readout_size_and_software_is_the_fallback() {
+    let mut mismatched = config();
+    mismatched.ffov_width = 8;
+    mismatched.ffov_height = 4;
+    let mut s = SoftSensor::with_crop(windowing_camera(Vec::new()), CropMode::Auto);
+    s.configure(&mismatched).unwrap();
+    assert!(!s.hardware_crop());
+    assert!(s.crop_note().contains("differ in size"), "{}", s.crop_note());
+    assert_eq!(s.source().out, None, "windowing switched off again");
+    s.start().unwrap();
+    let mut sink = VecSink::default();
+    s.read_frame(&mut sink).unwrap();
+    let roi = s.read_frame(&mut sink).unwrap();
+    assert_eq!(roi.flags & flags::CROP_SOFTWARE, flags::CROP_SOFTWARE);
+
+    let mut s = SoftSensor::with_crop(windowing_camera(Vec::new()), CropMode::Hardware);
+    let e = s.configure(&mismatched).unwrap_err();
+    assert!(e.to_string().contains("crop = \"hardware\" is not possible"), "{e}");
+    // A source without windowing: software under auto, an error under hardware.
+    let s = sensor(Vec::new());
+    assert!(!s.hardware_crop());
+    assert!(s.crop_note().contains("no hardware windowing"), "{}", s.crop_note());
+    let mut s = SoftSensor::with_crop(windowing_camera(Vec::new()), CropMode::Software);
+    s.configure(&config()).unwrap();
+    assert!(!s.hardware_crop() && s.source().out.is_none());
 }
 
 #[test]

@@ -9,10 +9,19 @@
 //! [`SoftSensor`](fovea_drivers::soft::SoftSensor), each frame becomes the FFoV (downsampled by
 //! the SIMD resizer) and the ROI (cropped at full resolution), written into shared memory.
 //!
-//! The selection API ([`selection`]) is probed at open: [`V4l2Source::crop_bounds`] tells
-//! whether the device can crop in hardware. The ROI is always cropped in software
-//! (`CROP_SOFTWARE` in each header): one V4L2 capture stream must also give the full field of
-//! view, and a hardware crop would remove it from the frame.
+//! **Hardware crop.** The selection API ([`selection`]) is probed at open
+//! ([`V4l2Source::crop_bounds`]). Where the device crops and scales (`VIDIOC_S_SELECTION`
+//! crop, with the compose rectangle filling the buffer), [`FrameSource::enable_windowing`]
+//! sets the capture format to the readout size and the sensor reads each frame as two
+//! readouts: the whole field of view scaled down by the device (FFoV), then the ROI window
+//! (`CROP_HARDWARE`). One capture stream serves both, so a window must reach exactly the next
+//! buffer the device fills: in this mode the driver keeps **one buffer queued at a time** and
+//! sets the window while none is queued (the first capture after `VIDIOC_STREAMON` takes every
+//! other buffer back). A device that latches a new crop only some frames later would break
+//! that; use `crop = "software"` for it. Otherwise the ROI is cropped in software from whole
+//! frames (`CROP_SOFTWARE`). At open the crop and compose rectangles are reset to the
+//! device's defaults, so a crop left behind by an earlier program never shrinks the field of
+//! view.
 
 pub mod selection;
 
@@ -20,10 +29,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use fovea_drivers::soft::{Captured, FrameSource, FrameStore, SourceFormat, SourceInfo};
-use fovea_drivers::{ErrorKind, PixelFormat, SensorError};
+use fovea_drivers::{ErrorKind, PixelFormat, PixelRect, SensorError};
 use v4l::buffer::Type;
 use v4l::io::mmap::Stream;
-use v4l::io::traits::CaptureStream as _;
+use v4l::io::traits::CaptureStream;
 use v4l::video::Capture as _;
 
 const DRIVER: &str = "v4l2";
@@ -102,6 +111,23 @@ pub fn choose_format(
     }
 }
 
+/// Hardware windowing in use.
+#[derive(Debug, Clone, Copy)]
+struct Windowing {
+    /// The readout (capture format) size.
+    out: (u32, u32),
+    /// The window last asked for and the one the device applied.
+    last: Option<(PixelRect, PixelRect)>,
+}
+
+/// What negotiation found.
+struct Negotiated {
+    device: v4l::Device,
+    info: SourceInfo,
+    stride: usize,
+    crop_bounds: Result<selection::Rect, String>,
+}
+
 /// An open V4L2 capture device.
 pub struct V4l2Source {
     settings: V4l2Settings,
@@ -109,7 +135,31 @@ pub struct V4l2Source {
     stream: Option<Stream<'static>>,
     info: SourceInfo,
     stride: usize,
-    crop_bounds: Option<selection::Rect>,
+    /// The selection API's crop bounds, or why the device has none.
+    crop_bounds: Result<selection::Rect, String>,
+    windowing: Option<Windowing>,
+}
+
+fn rect_of(r: PixelRect) -> selection::Rect {
+    selection::Rect {
+        left: i32::try_from(r.x).unwrap_or(i32::MAX),
+        top: i32::try_from(r.y).unwrap_or(i32::MAX),
+        width: r.width,
+        height: r.height,
+    }
+}
+
+fn pixel_rect(r: selection::Rect) -> PixelRect {
+    PixelRect::new(
+        u32::try_from(r.left).unwrap_or(0),
+        u32::try_from(r.top).unwrap_or(0),
+        r.width,
+        r.height,
+    )
+}
+
+fn show(r: selection::Rect) -> String {
+    format!("{}x{}+{}+{}", r.width, r.height, r.left, r.top)
 }
 
 impl std::fmt::Debug for V4l2Source {
@@ -128,13 +178,19 @@ impl V4l2Source {
     /// Kind `Disconnected` when the node is missing, `Permission` when it cannot be opened,
     /// `Other` when it is no capture device or offers no usable format.
     pub fn open(settings: V4l2Settings) -> Result<Self, SensorError> {
-        let (device, info, stride, crop_bounds) = Self::negotiate(&settings)?;
-        Ok(Self { settings, device, stream: None, info, stride, crop_bounds })
+        let n = Self::negotiate(&settings)?;
+        Ok(Self {
+            settings,
+            device: n.device,
+            stream: None,
+            info: n.info,
+            stride: n.stride,
+            crop_bounds: n.crop_bounds,
+            windowing: None,
+        })
     }
 
-    fn negotiate(
-        s: &V4l2Settings,
-    ) -> Result<(v4l::Device, SourceInfo, usize, Option<selection::Rect>), SensorError> {
+    fn negotiate(s: &V4l2Settings) -> Result<Negotiated, SensorError> {
         let path = &s.device;
         let device = v4l::Device::with_path(path)
             .map_err(|e| err(format!("opening {}", path.display()), &e))?;
@@ -162,6 +218,16 @@ impl V4l2Source {
         let format = choose_format(&offered, s.format, s.output).map_err(|m| {
             SensorError::device(DRIVER, ErrorKind::Other, format!("{}: {m}", path.display()))
         })?;
+        let fd = device.handle().fd();
+        // Whole frames: undo any crop an earlier program left (hardware windowing sets its own).
+        let crop_bounds = selection::get(fd, selection::Target::CropBounds)
+            .map_err(|e| format!("VIDIOC_G_SELECTION(CROP_BOUNDS) says {e}"));
+        if crop_bounds.is_ok()
+            && let Ok(default) = selection::get(fd, selection::Target::CropDefault)
+        {
+            selection::set_crop(fd, default)
+                .map_err(|e| err("VIDIOC_S_SELECTION(CROP) to the default", &e))?;
+        }
         let mut want = device.format().map_err(|e| err("VIDIOC_G_FMT", &e))?;
         want.width = s.width;
         want.height = s.height;
@@ -186,8 +252,20 @@ impl V4l2Source {
             }
             _ => s.fps,
         };
-        let fd = device.handle().fd();
-        let crop_bounds = selection::get(fd, selection::Target::CropBounds).ok();
+        let whole = selection::Rect { left: 0, top: 0, width: got.width, height: got.height };
+        if let Ok(compose) = selection::get(fd, selection::Target::Compose)
+            && compose != whole
+        {
+            let c = selection::set(fd, selection::Target::Compose, whole)
+                .map_err(|e| err("VIDIOC_S_SELECTION(COMPOSE) to the whole frame", &e))?;
+            if c != whole {
+                return Err(SensorError::device(
+                    DRIVER,
+                    ErrorKind::Other,
+                    format!("the device composes whole frames into {} of {}", show(c), show(whole)),
+                ));
+            }
+        }
         let canonical = std::fs::canonicalize(path).unwrap_or_else(|_| path.clone());
         tracing::info!(
             device = %path.display(),
@@ -197,7 +275,7 @@ impl V4l2Source {
             bus = %caps.bus,
             asked = %format!("{} {}x{} @ {} fps", s.format.map_or("auto", SourceFormat::name), s.width, s.height, s.fps),
             negotiated = %format!("{} {}x{} @ {actual_fps:.2} fps, {} bytes/line", got.fourcc, got.width, got.height, got.stride),
-            hardware_crop = %crop_bounds.map_or_else(|| "not supported".to_owned(), |r| format!("bounds {}x{}+{}+{}", r.width, r.height, r.left, r.top)),
+            hardware_crop = %crop_bounds.as_ref().map_or_else(|e| format!("not supported ({e})"), |r| format!("bounds {}", show(*r))),
             "V4L2 device negotiated"
         );
         let info = SourceInfo {
@@ -209,12 +287,67 @@ impl V4l2Source {
             fps: actual_fps,
             format: got_format,
         };
-        Ok((device, info, got.stride as usize, crop_bounds))
+        Ok(Negotiated { device, info, stride: got.stride as usize, crop_bounds })
+    }
+
+    /// Takes over a fresh negotiation's device and findings.
+    fn adopt(&mut self, n: Negotiated) {
+        self.device = n.device;
+        self.info = n.info;
+        self.stride = n.stride;
+        self.crop_bounds = n.crop_bounds;
     }
 
     /// The selection API's crop bounds, where the device supports hardware cropping.
     pub fn crop_bounds(&self) -> Option<selection::Rect> {
-        self.crop_bounds
+        self.crop_bounds.as_ref().ok().copied()
+    }
+
+    /// Hardware windowing at readout size `out` on the negotiated device.
+    fn apply_windowing(&mut self, out: (u32, u32)) -> Result<(), String> {
+        let bounds = self.crop_bounds.clone()?;
+        let (w, h) = (self.info.width, self.info.height);
+        let whole = selection::Rect { left: 0, top: 0, width: w, height: h };
+        if bounds != whole {
+            return Err(format!("the crop bounds {} are not the {w}x{h} frame", show(bounds)));
+        }
+        let fd = self.device.handle().fd();
+        let mut want = self.device.format().map_err(|e| format!("VIDIOC_G_FMT says {e}"))?;
+        let fourcc = want.fourcc;
+        want.width = out.0;
+        want.height = out.1;
+        want.stride = 0;
+        want.size = 0;
+        let got = self
+            .device
+            .set_format(&want)
+            .map_err(|e| format!("VIDIOC_S_FMT {}x{} says {e}", out.0, out.1))?;
+        if (got.width, got.height) != out || got.fourcc != fourcc {
+            return Err(format!(
+                "asked for {fourcc} {}x{}, the device chose {} {}x{}",
+                out.0, out.1, got.fourcc, got.width, got.height
+            ));
+        }
+        let buffer = selection::Rect { left: 0, top: 0, width: out.0, height: out.1 };
+        let compose = selection::get(fd, selection::Target::Compose)
+            .map_err(|e| format!("VIDIOC_G_SELECTION(COMPOSE) says {e} (no scaler)"))?;
+        if compose != buffer {
+            selection::set(fd, selection::Target::Compose, buffer)
+                .map_err(|e| format!("VIDIOC_S_SELECTION(COMPOSE) says {e}"))?;
+        }
+        self.stride = got.stride as usize;
+        self.windowing = Some(Windowing { out, last: None });
+        // Both kinds of window a frame needs: the whole field of view, and an ROI.
+        let full = PixelRect::new(0, 0, w, h);
+        let roi = PixelRect::centred_at(f64::from(w) / 2.0, f64::from(h) / 2.0, out.0, out.1, w, h);
+        for window in [roi, full] {
+            self.set_window(window).map_err(|e| e.to_string())?;
+        }
+        tracing::info!(
+            readout = %format!("{} {}x{}, {} bytes/line", got.fourcc, out.0, out.1, got.stride),
+            "V4L2 hardware windowing: the device crops and scales each readout"
+        );
+        Ok(())
     }
 
     /// The device path as configured.
@@ -229,10 +362,24 @@ impl FrameSource for V4l2Source {
     }
 
     fn start(&mut self) -> Result<(), SensorError> {
-        let mut stream =
-            Stream::with_buffers(&self.device, Type::VideoCapture, self.settings.buffers.max(2))
-                .map_err(|e| err("VIDIOC_REQBUFS / mmap", &e))?;
+        let count = if self.windowing.is_some() { 2 } else { self.settings.buffers.max(2) };
+        let mut stream = Stream::with_buffers(&self.device, Type::VideoCapture, count)
+            .map_err(|e| err("VIDIOC_REQBUFS / mmap", &e))?;
         stream.set_timeout(self.settings.timeout);
+        if self.windowing.is_some() {
+            // One buffer in flight: the first `next` queues every buffer and starts streaming;
+            // take the others back too, so that from here on each `next` queues exactly one
+            // buffer, after its window was set. The frames read here are not used.
+            let fd = self.device.handle().fd();
+            let allocated =
+                selection::mmap_buffer_count(fd).map_err(|e| err("VIDIOC_QUERYBUF", &e))?;
+            stream.next().map_err(|e| err("VIDIOC_DQBUF (starting)", &e))?;
+            for _ in 1..allocated {
+                CaptureStream::dequeue(&mut stream)
+                    .map_err(|e| err("VIDIOC_DQBUF (starting)", &e))?;
+            }
+            tracing::debug!(buffers = allocated, "V4L2 streaming with one buffer in flight");
+        }
         self.stream = Some(stream);
         Ok(())
     }
@@ -262,32 +409,109 @@ impl FrameSource for V4l2Source {
         }
         let used = (meta.bytesused as usize).min(data.len());
         let bytes = if used == 0 { data } else { &data[..used] };
-        store
-            .load(bytes, self.info.width, self.info.height, self.stride, self.info.format)
-            .map_err(|e| {
-                SensorError::device(DRIVER, ErrorKind::Protocol, format!("frame {sequence}: {e}"))
-            })?;
+        let (w, h) = self.windowing.map_or((self.info.width, self.info.height), |w| w.out);
+        tracing::trace!(
+            sequence,
+            timestamp_ns,
+            dequeued_ns = fovea_drivers::clock::monotonic_ns(),
+            bytes = bytes.len(),
+            "V4L2 buffer"
+        );
+        store.load(bytes, w, h, self.stride, self.info.format).map_err(|e| {
+            SensorError::device(DRIVER, ErrorKind::Protocol, format!("frame {sequence}: {e}"))
+        })?;
         Ok(Captured { sequence, timestamp_ns })
     }
 
     fn reconnect(&mut self) -> Result<(), SensorError> {
         self.stream = None;
-        let (device, info, stride, crop_bounds) = Self::negotiate(&self.settings)?;
-        if (info.width, info.height) != (self.info.width, self.info.height) {
+        let n = Self::negotiate(&self.settings)?;
+        let (w, h) = (n.info.width, n.info.height);
+        if (w, h) != (self.info.width, self.info.height) {
             return Err(SensorError::device(
                 DRIVER,
                 ErrorKind::Other,
                 format!(
-                    "the device came back with {}x{} instead of {}x{}",
-                    info.width, info.height, self.info.width, self.info.height
+                    "the device came back with {w}x{h} instead of {}x{}",
+                    self.info.width, self.info.height
                 ),
             ));
         }
-        self.device = device;
-        self.info = info;
-        self.stride = stride;
-        self.crop_bounds = crop_bounds;
+        self.adopt(n);
+        if let Some(w) = self.windowing.take() {
+            self.apply_windowing(w.out).map_err(|m| {
+                SensorError::device(
+                    DRIVER,
+                    ErrorKind::Other,
+                    format!("the device came back without hardware windowing: {m}"),
+                )
+            })?;
+        }
         self.start()
+    }
+
+    fn enable_windowing(&mut self, out: (u32, u32)) -> Result<(), String> {
+        let result = self.apply_windowing(out);
+        if result.is_err() {
+            // Back to whole frames (a fresh negotiation resets crop, compose and format).
+            self.windowing = None;
+            match Self::negotiate(&self.settings) {
+                Ok(n) => self.adopt(n),
+                Err(e) => {
+                    return Err(format!(
+                        "{}; restoring whole frames: {e}",
+                        result.err().unwrap_or_default()
+                    ));
+                }
+            }
+        }
+        result
+    }
+
+    fn disable_windowing(&mut self) -> Result<(), SensorError> {
+        if self.windowing.take().is_some() {
+            let n = Self::negotiate(&self.settings)?;
+            self.adopt(n);
+        }
+        Ok(())
+    }
+
+    fn set_window(&mut self, window: PixelRect) -> Result<PixelRect, SensorError> {
+        let Some(w) = self.windowing else {
+            return Err(SensorError::device(
+                DRIVER,
+                ErrorKind::Other,
+                "set_window without hardware windowing",
+            ));
+        };
+        if let Some((asked, applied)) = w.last
+            && asked == window
+        {
+            return Ok(applied);
+        }
+        let fd = self.device.handle().fd();
+        let got = selection::set_crop(fd, rect_of(window))
+            .map_err(|e| err(format!("VIDIOC_S_SELECTION(CROP) {window:?}"), &e))?;
+        let compose = selection::get(fd, selection::Target::Compose)
+            .map_err(|e| err("VIDIOC_G_SELECTION(COMPOSE)", &e))?;
+        let buffer = selection::Rect { left: 0, top: 0, width: w.out.0, height: w.out.1 };
+        if compose != buffer {
+            return Err(SensorError::device(
+                DRIVER,
+                ErrorKind::Other,
+                format!(
+                    "the device puts the {} crop into {} of the {}x{} readout: its scaler cannot fill the readout from that window",
+                    show(got),
+                    show(compose),
+                    w.out.0,
+                    w.out.1
+                ),
+            ));
+        }
+        let applied = pixel_rect(got);
+        tracing::trace!(window = ?applied, at_ns = fovea_drivers::clock::monotonic_ns(), "V4L2 crop set");
+        self.windowing = Some(Windowing { last: Some((window, applied)), ..w });
+        Ok(applied)
     }
 }
 

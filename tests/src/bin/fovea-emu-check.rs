@@ -15,6 +15,15 @@
 //!   window at the header's *driver* sequence (what the device rendered; the host sequence is
 //!   remapped across reconnects).
 //! - `--never-corrupt`: payload length, stride, size, format and window agree with the header.
+//! - `--expect-crop hardware|software`: every ROI frame says it was cropped that way.
+//! - `--roi-matches-ffov MAX`: each ROI frame, averaged down to the FFoV's pixel grid, differs
+//!   from the FFoV of the same sequence inside the ROI's window by at most MAX grey levels on
+//!   average (the ROI shows the place its header names). As a control the same ROI is also
+//!   compared with the FFoV half a window to the side; the median of those differences must
+//!   be at least twice the median of the matched ones, or the picture cannot tell windows
+//!   apart and the check says so.
+//! - `--window-tolerance PX`: with `--roi-follows-plan`, a window may differ from its plan's by
+//!   up to PX pixels per edge (a device that aligns crops, e.g. to 2 px for YUYV).
 //! - `--expect-gap`: a RECONNECTED frame with a sequence gap must arrive; with
 //!   `--replug-marker FILE` it must arrive within `--reconnect-within-s` of the replug time the
 //!   file holds (CLOCK_MONOTONIC ns as an integer, or seconds with a fraction such as the first
@@ -39,6 +48,12 @@ use fovea_shm::{CameraName, FrameHeader, Shm, ShmConfig, Topic, WireRect, wait_a
 enum FormatArg {
     Rgb24,
     Grey8,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum CropArg {
+    Hardware,
+    Software,
 }
 
 #[derive(Debug, Parser)]
@@ -113,6 +128,79 @@ struct Args {
     /// Expected pixel format (default: whatever the header says).
     #[arg(long, value_enum)]
     pixel_format: Option<FormatArg>,
+    /// Every ROI frame must be cropped this way (its header's CROP_* flag).
+    #[arg(long, value_enum)]
+    expect_crop: Option<CropArg>,
+    /// ROI content must match the FFoV inside its window: the most mean difference allowed.
+    #[arg(long, value_name = "MAX")]
+    roi_matches_ffov: Option<f64>,
+    /// With --roi-follows-plan: pixels each window edge may differ from the plan's.
+    #[arg(long, default_value_t = 0)]
+    window_tolerance: u32,
+}
+
+/// A received frame kept for the ROI/FFoV comparison.
+struct Kept {
+    header: FrameHeader,
+    pixels: Vec<u8>,
+}
+
+/// Mean absolute difference between the ROI, averaged over each FFoV pixel's footprint, and
+/// the FFoV pixels whose footprint lies inside the ROI's window shifted by `dx` sensor pixels.
+/// `None` when no FFoV pixel fits.
+fn roi_vs_ffov(ffov: &Kept, roi: &Kept, dx: i64) -> Option<f64> {
+    let (fh, rh) = (&ffov.header, &roi.header);
+    let bpp = PixelFormat::from_fourcc(fh.pixel_format)?.bytes_per_pixel() as usize;
+    let sx = f64::from(fh.sensor_width) / f64::from(fh.width);
+    let sy = f64::from(fh.sensor_height) / f64::from(fh.height);
+    let w = rh.roi;
+    let (rsx, rsy) =
+        (f64::from(w.width) / f64::from(rh.width), f64::from(w.height) / f64::from(rh.height));
+    let (x0, y0) = (f64::from(w.x) + dx as f64, f64::from(w.y));
+    let (x1, y1) = (x0 + f64::from(w.width), y0 + f64::from(w.height));
+    if x0 < 0.0 || x1 > f64::from(fh.sensor_width) {
+        return None;
+    }
+    let (mut sum, mut n) = (0.0, 0usize);
+    for fy in 0..fh.height {
+        let (top, bottom) = (f64::from(fy) * sy, f64::from(fy + 1) * sy);
+        if top < y0 || bottom > y1 {
+            continue;
+        }
+        for fx in 0..fh.width {
+            let (left, right) = (f64::from(fx) * sx, f64::from(fx + 1) * sx);
+            if left < x0 || right > x1 {
+                continue;
+            }
+            // ROI pixels covering this footprint (the window shifted back by dx).
+            let i0 = ((left - x0) / rsx).round() as u32;
+            let i1 = (((right - x0) / rsx).round() as u32).min(rh.width).max(i0 + 1);
+            let j0 = ((top - y0) / rsy).round() as u32;
+            let j1 = (((bottom - y0) / rsy).round() as u32).min(rh.height).max(j0 + 1);
+            for c in 0..bpp {
+                let mut acc = 0.0;
+                for j in j0..j1 {
+                    for i in i0..i1 {
+                        acc += f64::from(
+                            roi.pixels[j as usize * rh.stride as usize + i as usize * bpp + c],
+                        );
+                    }
+                }
+                let mean = acc / f64::from((i1 - i0) * (j1 - j0));
+                let f = f64::from(
+                    ffov.pixels[fy as usize * fh.stride as usize + fx as usize * bpp + c],
+                );
+                sum += (mean - f).abs();
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied()
 }
 
 /// What the pixel worker needs of one frame.
@@ -276,6 +364,12 @@ fn pixel_worker(scene: Scene, rx: mpsc::Receiver<Work>) -> (usize, Vec<String>) 
     (compared, bad)
 }
 
+/// Whether every edge of `got` is within `tolerance` pixels of `want`'s.
+fn within(want: &WireRect, got: &WireRect, tolerance: u32) -> bool {
+    let edges = |r: &WireRect| [r.x, r.y, r.x + r.width, r.y + r.height];
+    edges(want).iter().zip(edges(got)).all(|(a, b)| a.abs_diff(b) <= tolerance)
+}
+
 /// Reads a replug marker: integer CLOCK_MONOTONIC ns, or decimal seconds (first field).
 fn read_marker(path: &PathBuf) -> anyhow::Result<u64> {
     let text =
@@ -325,6 +419,8 @@ fn run(a: &Args) -> anyhow::Result<bool> {
     });
 
     let mut t = Tally::default();
+    let mut kept: BTreeMap<(u64, u32), Kept> = BTreeMap::new();
+    let mut pairs_kept: Vec<(Kept, Kept)> = Vec::new();
     let done = |t: &Tally| {
         t.complete_pairs >= a.frames
             && (!a.expect_gap
@@ -415,6 +511,38 @@ fn run(a: &Args) -> anyhow::Result<bool> {
                         });
                     }
                 }
+                if h.stream == STREAM_ROI
+                    && let Some(want) = a.expect_crop
+                {
+                    let (flag, name) = match want {
+                        CropArg::Hardware => (frame_flags::CROP_HARDWARE, "hardware"),
+                        CropArg::Software => (frame_flags::CROP_SOFTWARE, "software"),
+                    };
+                    if h.flags & flag == 0 {
+                        t.problem(format!(
+                            "ROI {}: not cropped in {name} (flags {:#x})",
+                            h.sequence, h.flags
+                        ));
+                    }
+                }
+                if a.roi_matches_ffov.is_some() {
+                    // Compared at the end: work here would delay the daemon's next readout in
+                    // a guest with two slow CPUs.
+                    kept.insert((h.sequence, h.stream), Kept { header: h, pixels: px.to_vec() });
+                    if let (Some(_), Some(_)) =
+                        (kept.get(&(h.sequence, STREAM_FFOV)), kept.get(&(h.sequence, STREAM_ROI)))
+                        && let (Some(f), Some(r)) = (
+                            kept.remove(&(h.sequence, STREAM_FFOV)),
+                            kept.remove(&(h.sequence, STREAM_ROI)),
+                        )
+                    {
+                        pairs_kept.push((f, r));
+                    }
+                    // Unpaired frames do not pile up.
+                    while kept.len() > 16 {
+                        kept.pop_first();
+                    }
+                }
                 let e = t.pairs.entry(h.sequence).or_default();
                 let before = e.0 && e.1;
                 if h.stream == STREAM_FFOV {
@@ -458,7 +586,7 @@ fn run(a: &Args) -> anyhow::Result<bool> {
         for c in &checks {
             match t.plans.get(&c.plan_id) {
                 Some(entries) => match entries.iter().find(|(s, _)| *s == c.sequence) {
-                    Some((_, r)) if *r == c.window => roi_checked += 1,
+                    Some((_, r)) if within(r, &c.window, a.window_tolerance) => roi_checked += 1,
                     Some((_, r)) => t.problem(format!(
                         "ROI {}: window {:?} but plan {} says {:?}",
                         c.sequence, c.window, c.plan_id, r
@@ -478,6 +606,39 @@ fn run(a: &Args) -> anyhow::Result<bool> {
         }
         if roi_checked == 0 {
             t.problem("no ROI frame could be checked against a plan".into());
+        }
+    }
+    let mut match_note = String::new();
+    if let Some(max) = a.roi_matches_ffov {
+        let (mut matched, mut control) = (Vec::new(), Vec::new());
+        for (f, r) in &pairs_kept {
+            match roi_vs_ffov(f, r, 0) {
+                Some(d) if d > max => t.problem(format!(
+                    "ROI {} (window {:?}) differs from the FFoV there by {d:.1} levels on average (limit {max})",
+                    r.header.sequence, r.header.roi
+                )),
+                Some(d) => matched.push(d),
+                None => {}
+            }
+            let half = i64::from(r.header.roi.width / 2);
+            if let Some(d) = roi_vs_ffov(f, r, half).or_else(|| roi_vs_ffov(f, r, -half)) {
+                control.push(d);
+            }
+        }
+        let (m, c) = (median(&mut matched), median(&mut control));
+        match_note = format!(
+            ", ROI vs FFoV: {} pairs, median difference {} (control, half a window aside: {})",
+            matched.len(),
+            m.map_or("-".into(), |m| format!("{m:.1}")),
+            c.map_or("-".into(), |c| format!("{c:.1}"))
+        );
+        match (m, c) {
+            (None, _) => t.problem("no ROI could be compared with its FFoV".into()),
+            (Some(m), Some(c)) if c < 2.0 * m.max(0.5) => t.problem(format!(
+                "the picture does not tell windows apart (matched median {m:.1}, control {c:.1})"
+            )),
+            (Some(_), None) => t.problem("no control comparison was possible".into()),
+            _ => {}
         }
     }
     // Reconnect.
@@ -517,7 +678,7 @@ fn run(a: &Args) -> anyhow::Result<bool> {
     }
     let verdict = if t.problems.is_empty() { "PASS" } else { "FAIL" };
     println!(
-        "fovea-emu-check: {verdict}: pairs {}, ffov {} (seq {}..{}), roi {} (plan-checked {roi_checked}, held {}, default {}, unresolved {roi_unresolved}), plans {}, pixels compared {compared} mismatched {}, corrupt {}, non-consecutive {}, gaps {}{reconnect_note}, {elapsed:.1} s{}",
+        "fovea-emu-check: {verdict}: pairs {}, ffov {} (seq {}..{}), roi {} (plan-checked {roi_checked}, held {}, default {}, unresolved {roi_unresolved}), plans {}, pixels compared {compared} mismatched {}, corrupt {}, non-consecutive {}, gaps {}{match_note}{reconnect_note}, {elapsed:.1} s{}",
         t.complete_pairs,
         t.ffov,
         t.first_ffov.unwrap_or(0),

@@ -8,6 +8,14 @@
 //! [`FrameSink`] (in the daemon: loaned shared-memory samples). The one host copy is the
 //! conversion of the source frame into the driver's reused [`FrameStore`] (YUYV/MJPEG/BGR →
 //! RGB, or the plain copy of an RGB frame out of the kernel's buffer).
+//!
+//! **Hardware windowing.** A source that can read out one window of its field of view per
+//! frame, scaled by the device to a fixed output size (a V4L2 device with the selection API's
+//! crop and a scaler), lets [`SoftSensor`] crop in hardware instead ([`CropMode`]): each
+//! fovea frame is then two consecutive device readouts, the whole field of view scaled down
+//! to the FFoV size, then the ROI window at the ROI size (`CROP_HARDWARE` in its header). Both
+//! readouts must have one size, since one capture format serves both; the device rate is
+//! shared between them (30 readouts/s give 15 frames/s).
 
 mod convert;
 mod schedule;
@@ -52,6 +60,37 @@ pub struct Captured {
     pub timestamp_ns: u64,
 }
 
+/// Where the ROI is cropped (config `sensor.v4l2.crop`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CropMode {
+    /// In hardware where the source and the stream geometry allow it, else in software.
+    #[default]
+    Auto,
+    /// Always in software, from whole frames.
+    Software,
+    /// In hardware, or [`Sensor::configure`] fails saying why not.
+    Hardware,
+}
+
+impl CropMode {
+    /// Every mode.
+    pub const ALL: [CropMode; 3] = [CropMode::Auto, CropMode::Software, CropMode::Hardware];
+
+    /// Configuration-file name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            CropMode::Auto => "auto",
+            CropMode::Software => "software",
+            CropMode::Hardware => "hardware",
+        }
+    }
+
+    /// The mode with a configuration-file name, if known.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
 /// A source of full-resolution frames: a V4L2 device, a recording.
 pub trait FrameSource {
     /// What the source is.
@@ -72,11 +111,45 @@ pub trait FrameSource {
     /// Kind `Timeout` when none came, `Protocol` for a damaged frame (skipped),
     /// `Disconnected` when the device is gone.
     fn capture(&mut self, store: &mut FrameStore) -> Result<Captured, SensorError>;
-    /// Re-opens the device after a disconnect and resumes streaming.
+    /// Re-opens the device after a disconnect and resumes streaming (with windowing, if it
+    /// was enabled).
     ///
     /// # Errors
     /// Kind `Disconnected` while the device is absent.
     fn reconnect(&mut self) -> Result<(), SensorError>;
+
+    /// Switches to hardware windowing, before [`start`](FrameSource::start): from then on
+    /// each capture reads the window last set by [`set_window`](FrameSource::set_window),
+    /// scaled by the device to `out` (width, height), and the device must apply a window to
+    /// exactly the next capture. `Err` says why the source cannot; it then still delivers
+    /// whole frames.
+    fn enable_windowing(&mut self, out: (u32, u32)) -> Result<(), String> {
+        let _ = out;
+        Err(format!("a {} source has no hardware windowing", self.info().driver))
+    }
+
+    /// Switches hardware windowing off again (whole frames), before `start`.
+    ///
+    /// # Errors
+    /// [`SensorError`] when the device refuses its full-frame format back.
+    fn disable_windowing(&mut self) -> Result<(), SensorError> {
+        Ok(())
+    }
+
+    /// The window of the field of view the next capture reads (windowing enabled); returns
+    /// the window the device applied (it may align it).
+    ///
+    /// # Errors
+    /// Kind `Other` without windowing, or when the device cannot scale the window to the
+    /// output size; the device's error otherwise.
+    fn set_window(&mut self, window: PixelRect) -> Result<PixelRect, SensorError> {
+        let _ = window;
+        Err(SensorError::device(
+            self.info().driver,
+            ErrorKind::Other,
+            "set_window without hardware windowing",
+        ))
+    }
 }
 
 /// A [`Sensor`] over a [`FrameSource`], foveating in software.
@@ -95,6 +168,13 @@ pub struct SoftSensor<S: FrameSource> {
     /// device sequence).
     roi_pending: Option<(u64, u64, u64)>,
     reconnected: bool,
+    crop_mode: CropMode,
+    /// Hardware windowing in use: the readout size of both streams.
+    hardware: Option<(u32, u32)>,
+    /// The device sequence of the last hardware readout.
+    last_readout: Option<u64>,
+    /// Why the ROI is cropped where it is (set by `configure`).
+    crop_note: String,
 }
 
 impl<S: FrameSource> std::fmt::Debug for SoftSensor<S> {
@@ -111,9 +191,29 @@ fn sink_err(e: fir::ResizeError) -> SensorError {
     SensorError::Invalid(format!("resizing: {e}"))
 }
 
+/// The one readout size of both enabled streams, for hardware windowing (one capture format
+/// serves both readouts).
+fn readout_size(cfg: &StreamConfig) -> Result<(u32, u32), String> {
+    let ffov = cfg.enabled(StreamKind::Ffov).then(|| cfg.output_size(StreamKind::Ffov));
+    let roi = cfg.enabled(StreamKind::Roi).then(|| cfg.output_size(StreamKind::Roi));
+    match (ffov, roi) {
+        (Some(f), Some(r)) if f != r => Err(format!(
+            "the FFoV ({}x{}) and the ROI ({}x{}) differ in size, and one capture format serves both readouts (ffov-scale 0.25 with roi-fraction 0.0625 and roi-scale 1 make them equal)",
+            f.0, f.1, r.0, r.1
+        )),
+        (Some(size), _) | (None, Some(size)) => Ok(size),
+        (None, None) => Err("no stream is enabled".to_owned()),
+    }
+}
+
 impl<S: FrameSource> SoftSensor<S> {
-    /// Wraps `source`.
+    /// Wraps `source`, cropping in hardware where it can ([`CropMode::Auto`]).
     pub fn new(source: S) -> Self {
+        Self::with_crop(source, CropMode::Auto)
+    }
+
+    /// Wraps `source`, cropping as `crop_mode` says.
+    pub fn with_crop(source: S, crop_mode: CropMode) -> Self {
         let si = source.info().clone();
         let info = SensorInfo {
             driver: si.driver,
@@ -139,7 +239,21 @@ impl<S: FrameSource> SoftSensor<S> {
             last_sequence: None,
             roi_pending: None,
             reconnected: false,
+            crop_mode,
+            hardware: None,
+            last_readout: None,
+            crop_note: String::new(),
         }
+    }
+
+    /// Whether the ROI is cropped in hardware (decided by `configure`).
+    pub fn hardware_crop(&self) -> bool {
+        self.hardware.is_some()
+    }
+
+    /// Where the ROI is cropped and why, in words (after `configure`).
+    pub fn crop_note(&self) -> &str {
+        &self.crop_note
     }
 
     /// The wrapped source.
@@ -255,6 +369,105 @@ impl<S: FrameSource> SoftSensor<S> {
         if first_of_frame && std::mem::take(&mut self.reconnected) { flags::RECONNECTED } else { 0 }
     }
 
+    /// Captures one frame (or readout) of `size` into the store, counting timeouts and
+    /// damage.
+    fn capture(&mut self, size: (u32, u32)) -> Result<Captured, SensorError> {
+        let captured = match self.source.capture(&mut self.store) {
+            Ok(c) => c,
+            Err(e) => {
+                match e.kind() {
+                    ErrorKind::Timeout => self.counters.timeouts += 1,
+                    ErrorKind::Protocol => self.counters.corrupt += 1,
+                    _ => {}
+                }
+                return Err(e);
+            }
+        };
+        if (self.store.width(), self.store.height()) != size {
+            self.counters.corrupt += 1;
+            return Err(SensorError::device(
+                self.info.driver,
+                ErrorKind::Protocol,
+                format!(
+                    "frame is {}x{}, the stream is {}x{}",
+                    self.store.width(),
+                    self.store.height(),
+                    size.0,
+                    size.1
+                ),
+            ));
+        }
+        Ok(captured)
+    }
+
+    /// One hardware readout of `window` (scaled by the device to `out`); returns it, the
+    /// window the device applied and the device readouts lost since the previous one.
+    fn readout(
+        &mut self,
+        window: PixelRect,
+        out: (u32, u32),
+    ) -> Result<(Captured, PixelRect, u64), SensorError> {
+        let applied = self.source.set_window(window)?;
+        let captured = self.capture(out)?;
+        let lost = match self.last_readout {
+            Some(last) if captured.sequence > last => captured.sequence - last - 1,
+            _ => 0,
+        };
+        self.last_readout = Some(captured.sequence);
+        Ok((captured, applied, lost))
+    }
+
+    /// The next stream of a frame cropped in hardware: the FFoV readout (the whole field of
+    /// view), then the ROI readout (the window the schedule names for that frame).
+    fn read_hardware(
+        &mut self,
+        cfg: &StreamConfig,
+        out: (u32, u32),
+        sink: &mut dyn FrameSink,
+    ) -> Result<FrameMeta, SensorError> {
+        let whole = PixelRect::new(0, 0, out.0, out.1);
+        let next = self.last_sequence.map_or(0, |s| s + 1);
+        let seq = match self.roi_pending.take() {
+            Some((seq, _, _)) => Some(seq),
+            None if !cfg.enabled(StreamKind::Ffov) => {
+                // ROI only: a frame without an ROI reads nothing.
+                let mut seq = next;
+                while !cfg.roi_in(seq) {
+                    seq += 1;
+                }
+                self.last_sequence = Some(seq);
+                Some(seq)
+            }
+            None => None,
+        };
+        if let Some(seq) = seq {
+            let planned = self.scheduler.take(seq);
+            let (captured, window, _) = self.readout(planned.rect, out)?;
+            self.write_window(StreamKind::Roi, whole, out, sink)?;
+            self.counters.frames += 1;
+            let f =
+                planned.flags | flags::CROP_HARDWARE | self.take_reconnected(cfg, StreamKind::Roi);
+            let frame = (seq, captured.timestamp_ns, captured.sequence);
+            let plan = (planned.plan_id, planned.source);
+            return Ok(self.meta(cfg, StreamKind::Roi, frame, window, plan, f));
+        }
+        let full = PixelRect::new(0, 0, self.info.width, self.info.height);
+        let (captured, _, lost) = self.readout(full, out)?;
+        // The readouts lost before this one would have been frames of two readouts each.
+        let lost_frames = lost.div_ceil(2);
+        self.counters.dropped += lost_frames;
+        let seq = next + lost_frames;
+        self.last_sequence = Some(seq);
+        self.write_window(StreamKind::Ffov, whole, out, sink)?;
+        self.counters.frames += 1;
+        let frame = (seq, captured.timestamp_ns, captured.sequence);
+        if cfg.roi_in(seq) {
+            self.roi_pending = Some(frame);
+        }
+        let f = self.take_reconnected(cfg, StreamKind::Ffov);
+        Ok(self.meta(cfg, StreamKind::Ffov, frame, full, (0, 0), f))
+    }
+
     /// Host sequence of a device sequence, counting gaps as drops.
     fn host_sequence(&mut self, device: u64) -> u64 {
         if let (Some(last), Some(last_dev)) = (self.last_sequence, self.last_device_sequence)
@@ -310,6 +523,38 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
             w,
             h,
         ));
+        self.hardware = None;
+        self.last_readout = None;
+        let hardware = match self.crop_mode {
+            CropMode::Software => Err("crop = \"software\"".to_owned()),
+            CropMode::Auto | CropMode::Hardware => {
+                readout_size(wanted).and_then(|out| self.source.enable_windowing(out).map(|()| out))
+            }
+        };
+        match hardware {
+            Ok(out) => {
+                self.hardware = Some(out);
+                if wanted.enabled(StreamKind::Ffov) && wanted.enabled(StreamKind::Roi) {
+                    // Every ROI period of p frames takes p + 1 readouts.
+                    let p = f64::from(wanted.roi_period.max(1));
+                    applied.fps = self.info.max_fps * p / (p + 1.0);
+                }
+                self.crop_note = format!(
+                    "hardware: the device crops each ROI window and scales the field of view, both to {}x{}, in consecutive readouts",
+                    out.0, out.1
+                );
+            }
+            Err(why) => {
+                if self.crop_mode == CropMode::Hardware {
+                    return Err(SensorError::Invalid(format!(
+                        "crop = \"hardware\" is not possible: {why}"
+                    )));
+                }
+                self.source.disable_windowing()?;
+                self.crop_note = format!("software ({why})");
+            }
+        }
+        tracing::info!(driver = self.info.driver, crop = %self.crop_note, "ROI crop path");
         self.config = Some(applied);
         Ok(applied)
     }
@@ -342,35 +587,14 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
 
     fn read_frame(&mut self, sink: &mut dyn FrameSink) -> Result<FrameMeta, SensorError> {
         let cfg = self.config.ok_or(SensorError::NotConfigured)?;
+        if let Some(out) = self.hardware {
+            return self.read_hardware(&cfg, out, sink);
+        }
         if let Some(frame) = self.roi_pending.take() {
             return self.write_roi(&cfg, frame, sink);
         }
         loop {
-            let captured = match self.source.capture(&mut self.store) {
-                Ok(c) => c,
-                Err(e) => {
-                    match e.kind() {
-                        ErrorKind::Timeout => self.counters.timeouts += 1,
-                        ErrorKind::Protocol => self.counters.corrupt += 1,
-                        _ => {}
-                    }
-                    return Err(e);
-                }
-            };
-            if (self.store.width(), self.store.height()) != (self.info.width, self.info.height) {
-                self.counters.corrupt += 1;
-                return Err(SensorError::device(
-                    self.info.driver,
-                    ErrorKind::Protocol,
-                    format!(
-                        "frame is {}x{}, the stream is {}x{}",
-                        self.store.width(),
-                        self.store.height(),
-                        self.info.width,
-                        self.info.height
-                    ),
-                ));
-            }
+            let captured = self.capture((self.info.width, self.info.height))?;
             let seq = self.host_sequence(captured.sequence);
             let frame = (seq, captured.timestamp_ns, captured.sequence);
             let roi = cfg.roi_in(seq);
@@ -393,6 +617,7 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
 
     fn reconnect(&mut self) -> Result<(), SensorError> {
         self.roi_pending = None;
+        self.last_readout = None;
         self.source.reconnect()?;
         self.counters.reconnects += 1;
         self.reconnected = true;
@@ -401,5 +626,9 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
 
     fn counters(&self) -> SensorCounters {
         self.counters
+    }
+
+    fn reads_roi_on_demand(&self) -> bool {
+        self.hardware.is_some()
     }
 }
