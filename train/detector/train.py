@@ -41,6 +41,8 @@ def main() -> int:
     ap.add_argument("--out", required=True, help="folder for the ONNX file and the model card")
     ap.add_argument("--runs", default="runs")
     ap.add_argument("--init", help="a .pt whose matching layers initialise the model (e.g. the trained detect model for the OBB variant)")
+    ap.add_argument("--finetune", help="a trained .pt of the same task and classes to continue from, whole (head included), "
+                                       "e.g. at another --imgsz")
     ap.add_argument("--resume", action="store_true",
                     help="continue an interrupted run from RUNS/NAME/weights/last.pt; --epochs becomes its new length")
     args = ap.parse_args()
@@ -55,6 +57,9 @@ def main() -> int:
         return_code = resume(runs / args.name / "weights" / "last.pt", args)
         if return_code:
             return return_code
+    elif args.finetune:
+        model = YOLO(args.finetune, task=args.task)
+        train(model, args, runs, device)
     else:
         model = YOLO(yaml, task=args.task)
         if args.init:
@@ -101,12 +106,17 @@ def train(model, args, runs, device):
         amp=device != "cpu",
         seed=0,
         deterministic=True,
-        pretrained=False,
+        # False makes Ultralytics rebuild the model from its yaml with random weights, which
+        # would discard --init and --finetune.
+        pretrained=bool(args.init or args.finetune),
         plots=False,
         project=str(runs),
         name=args.name,
         exist_ok=True,
         verbose=True,
+        # Ultralytics' warm-up starts the biases at lr 0.1: from scratch that is harmless, on a
+        # trained model (fine-tuning) it wipes the class head in the first iterations.
+        **({"warmup_epochs": 0.0} if args.finetune else {}),
     )
 
 
@@ -140,7 +150,8 @@ def finish(args, runs, device, yaml, train_s, out):
     card = {
         "task": args.task,
         "architecture": yaml,
-        "initialisation": f"from {Path(args.init).name} where layers match, else random" if args.init
+        "initialisation": f"fine-tuned from {Path(args.finetune).name} (all layers)" if args.finetune
+        else f"from {Path(args.init).name} where layers match, else random" if args.init
         else "random (from yaml, no pretrained weights)",
         "classes": {int(k): v for k, v in names.items()},
         "data": str(Path(args.data).read_text().splitlines()[0].lstrip("# ")),
