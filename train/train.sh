@@ -6,6 +6,7 @@
 #   train/train.sh detector        # YOLO-11n detect (ball, player, referee, text)
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
+#   train/train.sh detector-256    # fine-tune the trained detector at 256 for configs/low-latency.toml
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
 #   SCENES=8 TRACKING_ITERS=300 TEXT_ITERS=300 train/train.sh policy   # a quick smoke run
 #
@@ -42,6 +43,19 @@ case "$what" in
       --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-det --out "$models/detector" ${RESUME:+--resume}
     ;;
+  detector-256)
+    # The trained detect model (run `detector` first), fine-tuned whole at a 256 input for the
+    # low-latency configuration (its 256x160 export runs in about a third of the time).
+    init="$here/runs/fovea-yolo11n-det-best.pt"
+    [[ -f "$init" ]] || { echo "train.sh detector-256: $init missing; run train/train.sh detector first" >&2; exit 2; }
+    data="$datadir/detect"
+    "$root/target/release/fovea" dataset detector --out "$data" \
+      --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
+    cd "$here"
+    "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" --finetune "$init" \
+      --epochs "${EPOCHS:-12}" --imgsz 256 --export-hw "160,256" --batch 16 \
+      --runs "$here/runs" --name fovea-yolo11n-det-ft256 --out "$models/detector" ${RESUME:+--resume}
+    ;;
   detector-obb)
     # Text as oriented boxes; initialised from the trained detect model (run `detector` first).
     init="$here/runs/fovea-yolo11n-det-best.pt"
@@ -73,7 +87,7 @@ case "$what" in
       --iters "${TEXT_ITERS:-5000}" --out "$out"
     ;;
   *)
-    echo "usage: train/train.sh detector|detector-obb|policy" >&2
+    echo "usage: train/train.sh detector|detector-256|detector-obb|policy" >&2
     exit 2
     ;;
 esac

@@ -40,7 +40,7 @@ struct Args {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "models/detector/fovea-yolo11n-det-480x288.onnx,models/detector/fovea-yolo11n-det-256x160.onnx"
+        default_value = "models/detector/fovea-yolo11n-det-480x288.onnx,models/detector/fovea-yolo11n-det-ft256-256x160.onnx"
     )]
     detector: Vec<PathBuf>,
     /// Timed detector runs per engine and thread count.

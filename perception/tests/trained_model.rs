@@ -100,11 +100,9 @@ fn detector(name: &str, variant: YoloVariant) -> YoloDetector {
     YoloDetector::new(&model(name), cfg).unwrap()
 }
 
-#[test]
-fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
-    let mut det = detector("fovea-yolo11n-det-480x288.onnx", YoloVariant::Detect);
+/// The detector on five held-out 480 × 270 FFoV frames (a 1920 × 1080 sensor at 0.25×).
+fn ffov_counts(det: &mut YoloDetector) -> Counts {
     let facts = det.facts();
-    assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 4));
     let mut counts = Counts::default();
     let mut out = Vec::new();
     let mut gt = Vec::new();
@@ -118,10 +116,20 @@ fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
         counts.add(&truth_in(&gt, sensor, 480, 270), &out);
         // The stride-8 feature map of this frame comes with it.
         let fm = det.feature_map().expect("the export carries p3");
-        assert_eq!((fm.height, fm.width), (288 / 8, 480 / 8));
+        let (h, w) = (facts.input_height as usize / 8, facts.input_width as usize / 8);
+        assert_eq!((fm.height, fm.width), (h, w));
         assert_eq!(fm.data.len(), fm.channels * fm.height * fm.width);
         assert!(fm.data.iter().all(|v| v.is_finite()));
     }
+    counts
+}
+
+#[test]
+fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
+    let mut det = detector("fovea-yolo11n-det-480x288.onnx", YoloVariant::Detect);
+    let facts = det.facts();
+    assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 4));
+    let counts = ffov_counts(&mut det);
     eprintln!("{counts:?}");
     // Regression guards at what the committed model does (models/detector/README.md): at the
     // daemon's confidence 0.25 it found 60/60 players and 16/24 text patches, with 77 of 83
@@ -130,6 +138,30 @@ fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
     assert!(counts.recall(ObjectClass::Player) >= 0.9, "player recall {counts:?}");
     assert!(counts.recall(ObjectClass::Text) >= 0.5, "text recall {counts:?}");
     assert!(counts.precision() >= 0.85, "precision {counts:?}");
+}
+
+#[test]
+fn the_model_fine_tuned_at_256_finds_more_than_the_480_model_exported_at_256() {
+    // configs/low-latency.toml's detector, and the same size exported from the 480 weights.
+    let mut tuned = detector("fovea-yolo11n-det-ft256-256x160.onnx", YoloVariant::Detect);
+    let facts = tuned.facts();
+    assert_eq!((facts.input_width, facts.input_height, facts.classes), (256, 160, 4));
+    let tuned = ffov_counts(&mut tuned);
+    let exported =
+        ffov_counts(&mut detector("fovea-yolo11n-det-256x160.onnx", YoloVariant::Detect));
+    eprintln!("fine-tuned at 256: {tuned:?}\n480 weights at 256: {exported:?}");
+    for class in [ObjectClass::Player, ObjectClass::Text] {
+        assert!(
+            tuned.recall(class) >= exported.recall(class),
+            "{class:?}: {tuned:?} vs {exported:?}"
+        );
+    }
+    // Regression guards at what the committed models do (2026-12-14): fine-tuned, 48/60
+    // players, 16/24 text patches, 65 of 74 detections correct; the 480 weights at 256,
+    // 35/60, 10/24 and 45 of 58.
+    assert!(tuned.recall(ObjectClass::Player) >= 0.75, "player recall {tuned:?}");
+    assert!(tuned.recall(ObjectClass::Text) >= 0.55, "text recall {tuned:?}");
+    assert!(tuned.precision() >= 0.8, "precision {tuned:?}");
 }
 
 #[test]
