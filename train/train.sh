@@ -65,7 +65,7 @@ case "$what" in
       --train "${TRAIN_IMAGES:-200}" --val "${VAL_IMAGES:-50}" --seed 2027 --labels obb
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" --init "$init" \
-      --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 \
+      --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 --nbs 16 \
       --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$models/detector" ${RESUME:+--resume}
     ;;
   policy)

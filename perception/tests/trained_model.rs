@@ -1,6 +1,7 @@
 //! The committed, trained saliency models (`models/detector/`) on frames the renderer makes for
 //! scenes that were not in the training set: the detector finds the objects where the ground
-//! truth says they are, with the right class, in the FFoV and in full-resolution windows.
+//! truth says they are, with the right class, in the FFoV and in full-resolution windows; the
+//! OBB variant finds the text patches.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use std::path::PathBuf;
@@ -215,18 +216,41 @@ fn the_obb_variant_runs_through_tract_and_decodes_oriented_boxes() {
     .unwrap();
     let facts = det.facts();
     assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 1));
-    let scene = held_out_scene(23);
-    let px = render(&scene, 40, PixelRect::new(0, 0, 1920, 1080), 480, 270);
-    let view = view(&px);
+    let sensor = PixelRect::new(0, 0, 1920, 1080);
     let mut out: Vec<Detection> = Vec::new();
-    det.detect(&view, &mut out).unwrap();
-    let fm = det.feature_map().expect("the export carries p3");
-    assert_eq!((fm.height, fm.width), (36, 60));
-    for d in &out {
-        assert_eq!(d.class, 0);
-        assert!(d.angle.is_finite() && d.obb_size.0 > 0.0 && d.obb_size.1 > 0.0, "{d:?}");
-        // The tracked box is the oriented box's axis-aligned hull, inside the frame.
-        assert!(d.bbox.x1 >= 0.0 && d.bbox.y1 >= 0.0 && d.bbox.x2 <= 480.0 && d.bbox.y2 <= 270.0);
+    let mut gt = Vec::new();
+    let (mut texts, mut found, mut confident, mut correct) = (0, 0, 0, 0);
+    for (seed, seq) in [(23, 40), (7, 0), (11, 90), (13, 3000), (17, 77)] {
+        let scene = held_out_scene(seed);
+        let px = render(&scene, seq, sensor, 480, 270);
+        det.detect(&view(&px), &mut out).unwrap();
+        let fm = det.feature_map().expect("the export carries p3");
+        assert_eq!((fm.height, fm.width), (36, 60));
+        for d in &out {
+            assert_eq!(d.class, 0);
+            assert!(d.angle.is_finite() && d.obb_size.0 > 0.0 && d.obb_size.1 > 0.0, "{d:?}");
+            // The tracked box is the oriented box's axis-aligned hull, inside the frame.
+            assert!(
+                d.bbox.x1 >= 0.0 && d.bbox.y1 >= 0.0 && d.bbox.x2 <= 480.0 && d.bbox.y2 <= 270.0
+            );
+        }
+        scene.ground_truth(seq, &mut gt);
+        let truth: Vec<BBox> = truth_in(&gt, sensor, 480, 270)
+            .into_iter()
+            .filter(|(c, _)| *c == ObjectClass::Text)
+            .map(|(_, b)| b)
+            .collect();
+        let strong: Vec<&Detection> = out.iter().filter(|d| d.score >= 0.25).collect();
+        texts += truth.len();
+        found += truth.iter().filter(|t| strong.iter().any(|d| d.bbox.iou(t) >= 0.5)).count();
+        confident += strong.len();
+        correct += strong.iter().filter(|d| truth.iter().any(|t| d.bbox.iou(t) >= 0.5)).count();
     }
-    eprintln!("{} oriented boxes at confidence 0.01", out.len());
+    eprintln!(
+        "OBB at confidence 0.25: {found}/{texts} text patches, {correct} of {confident} boxes correct"
+    );
+    // Regression guards below what the committed model does (2026-12-14): 21/25 text
+    // patches, 21 of 23 boxes correct (the detect model: 16/24 text patches at 480).
+    assert!(found * 10 >= texts * 7, "{found}/{texts} text patches");
+    assert!(correct * 10 >= confident * 7, "{correct} of {confident} boxes correct");
 }
