@@ -33,11 +33,21 @@ datadir="${DATA_DIR:-$here/data}"
 mkdir -p "$models" "$datadir"
 models="$(cd "$models" && pwd)" datadir="$(cd "$datadir" && pwd)"
 
+# Renders a detector data set: OUT TRAIN VAL SEED LABELS.
+render_detector_data() {
+  "$root/target/release/fovea" dataset detector --out "$1" \
+    --train "$2" --val "$3" --seed "$4" --labels "$5"
+}
+# The trained detect model that detector-256 and detector-obb start from, in $init.
+need_detect_model() {
+  init="$here/runs/fovea-yolo11n-det-best.pt"
+  [[ -f "$init" ]] || { echo "train.sh $what: $init missing; run train/train.sh detector first" >&2; exit 2; }
+}
+
 case "$what" in
   detector)
     data="$datadir/detect"
-    "$root/target/release/fovea" dataset detector --out "$data" \
-      --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
+    render_detector_data "$data" "${TRAIN_IMAGES:-400}" "${VAL_IMAGES:-100}" 2026 detect
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" \
       --epochs "${EPOCHS:-30}" --imgsz 480 --export-hw "288,480;160,256" --batch 16 \
@@ -46,11 +56,9 @@ case "$what" in
   detector-256)
     # The trained detect model (run `detector` first), fine-tuned whole at a 256 input for the
     # low-latency configuration (its 256x160 export runs in about a third of the time).
-    init="$here/runs/fovea-yolo11n-det-best.pt"
-    [[ -f "$init" ]] || { echo "train.sh detector-256: $init missing; run train/train.sh detector first" >&2; exit 2; }
+    need_detect_model
     data="$datadir/detect"
-    "$root/target/release/fovea" dataset detector --out "$data" \
-      --train "${TRAIN_IMAGES:-400}" --val "${VAL_IMAGES:-100}" --seed 2026 --labels detect
+    render_detector_data "$data" "${TRAIN_IMAGES:-400}" "${VAL_IMAGES:-100}" 2026 detect
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" --finetune "$init" \
       --epochs "${EPOCHS:-12}" --imgsz 256 --export-hw "160,256" --batch 16 \
@@ -58,11 +66,9 @@ case "$what" in
     ;;
   detector-obb)
     # Text as oriented boxes; initialised from the trained detect model (run `detector` first).
-    init="$here/runs/fovea-yolo11n-det-best.pt"
-    [[ -f "$init" ]] || { echo "train.sh detector-obb: $init missing; run train/train.sh detector first" >&2; exit 2; }
+    need_detect_model
     data="$datadir/obb"
-    "$root/target/release/fovea" dataset detector --out "$data" \
-      --train "${TRAIN_IMAGES:-200}" --val "${VAL_IMAGES:-50}" --seed 2027 --labels obb
+    render_detector_data "$data" "${TRAIN_IMAGES:-200}" "${VAL_IMAGES:-50}" 2027 obb
     cd "$here"
     "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" --init "$init" \
       --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 --nbs 16 \

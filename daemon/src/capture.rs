@@ -135,10 +135,8 @@ impl CaptureStage {
         let sensor_px = f64::from(w) * f64::from(h);
         let mut sink = ShmSink { ffov, roi, pending: None };
         let mut consecutive_other = 0u32;
-        // When the next sensor frame is due (set after the last stream of a frame), and when
-        // the current one began (its first stream's capture time).
+        // When the next sensor frame is due (set after the last stream of a frame).
         let mut next_due: Option<u64> = None;
-        let mut frame_start: Option<u64> = None;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Capture, monotonic_ns());
             if let (Some(due), Some(period)) = (next_due.take(), self.frame_period) {
@@ -154,13 +152,8 @@ impl CaptureStage {
                     consecutive_other = 0;
                     let last_of_frame = meta.stream == StreamKind::Roi
                         || !self.streams.roi_in(meta.driver_sequence);
-                    if meta.stream == StreamKind::Ffov || !self.streams.enabled(StreamKind::Ffov) {
-                        frame_start = Some(meta.timestamp_ns);
-                    }
                     if let Some(period) = self.frame_period.filter(|_| last_of_frame) {
-                        // A period after the frame began (its first stream's capture time).
-                        let start = frame_start.take().unwrap_or(meta.timestamp_ns);
-                        next_due = Some(start + period.as_nanos() as u64);
+                        next_due = Some(meta.timestamp_ns + period.as_nanos() as u64);
                     }
                     let Some((stream, mut loan)) = sink.pending.take() else {
                         tracing::error!("driver returned a frame without writing one");

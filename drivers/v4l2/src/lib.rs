@@ -112,12 +112,15 @@ pub fn choose_format(
 }
 
 /// Hardware windowing in use.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Windowing {
     /// The readout (capture format) size.
     out: (u32, u32),
     /// The window last asked for and the one the device applied.
     last: Option<(PixelRect, PixelRect)>,
+    /// Crop sizes the device was seen to scale to the whole readout (the compose rectangle
+    /// depends on the crop's size, not its place: checked once per size, not per readout).
+    scaled: Vec<(u32, u32)>,
 }
 
 /// What negotiation found.
@@ -336,7 +339,7 @@ impl V4l2Source {
                 .map_err(|e| format!("VIDIOC_S_SELECTION(COMPOSE) says {e}"))?;
         }
         self.stride = got.stride as usize;
-        self.windowing = Some(Windowing { out, last: None });
+        self.windowing = Some(Windowing { out, last: None, scaled: Vec::new() });
         // Both kinds of window a frame needs: the whole field of view, and an ROI.
         let full = PixelRect::new(0, 0, w, h);
         let roi = PixelRect::centred_at(f64::from(w) / 2.0, f64::from(h) / 2.0, out.0, out.1, w, h);
@@ -409,7 +412,7 @@ impl FrameSource for V4l2Source {
         }
         let used = (meta.bytesused as usize).min(data.len());
         let bytes = if used == 0 { data } else { &data[..used] };
-        let (w, h) = self.windowing.map_or((self.info.width, self.info.height), |w| w.out);
+        let (w, h) = self.windowing.as_ref().map_or((self.info.width, self.info.height), |w| w.out);
         tracing::trace!(
             sequence,
             timestamp_ns,
@@ -451,21 +454,15 @@ impl FrameSource for V4l2Source {
     }
 
     fn enable_windowing(&mut self, out: (u32, u32)) -> Result<(), String> {
-        let result = self.apply_windowing(out);
-        if result.is_err() {
-            // Back to whole frames (a fresh negotiation resets crop, compose and format).
-            self.windowing = None;
-            match Self::negotiate(&self.settings) {
-                Ok(n) => self.adopt(n),
-                Err(e) => {
-                    return Err(format!(
-                        "{}; restoring whole frames: {e}",
-                        result.err().unwrap_or_default()
-                    ));
-                }
-            }
-        }
-        result
+        let Err(why) = self.apply_windowing(out) else {
+            return Ok(());
+        };
+        // Back to whole frames (a fresh negotiation resets crop, compose and format).
+        self.windowing = None;
+        let n = Self::negotiate(&self.settings)
+            .map_err(|e| format!("{why}; restoring whole frames: {e}"))?;
+        self.adopt(n);
+        Err(why)
     }
 
     fn disable_windowing(&mut self) -> Result<(), SensorError> {
@@ -477,7 +474,8 @@ impl FrameSource for V4l2Source {
     }
 
     fn set_window(&mut self, window: PixelRect) -> Result<PixelRect, SensorError> {
-        let Some(w) = self.windowing else {
+        let fd = self.device.handle().fd();
+        let Some(w) = self.windowing.as_mut() else {
             return Err(SensorError::device(
                 DRIVER,
                 ErrorKind::Other,
@@ -489,28 +487,30 @@ impl FrameSource for V4l2Source {
         {
             return Ok(applied);
         }
-        let fd = self.device.handle().fd();
         let got = selection::set_crop(fd, rect_of(window))
             .map_err(|e| err(format!("VIDIOC_S_SELECTION(CROP) {window:?}"), &e))?;
-        let compose = selection::get(fd, selection::Target::Compose)
-            .map_err(|e| err("VIDIOC_G_SELECTION(COMPOSE)", &e))?;
-        let buffer = selection::Rect { left: 0, top: 0, width: w.out.0, height: w.out.1 };
-        if compose != buffer {
-            return Err(SensorError::device(
-                DRIVER,
-                ErrorKind::Other,
-                format!(
-                    "the device puts the {} crop into {} of the {}x{} readout: its scaler cannot fill the readout from that window",
-                    show(got),
-                    show(compose),
-                    w.out.0,
-                    w.out.1
-                ),
-            ));
+        let size = (got.width, got.height);
+        if !w.scaled.contains(&size) {
+            let compose = selection::get(fd, selection::Target::Compose)
+                .map_err(|e| err("VIDIOC_G_SELECTION(COMPOSE)", &e))?;
+            let buffer = selection::Rect { left: 0, top: 0, width: w.out.0, height: w.out.1 };
+            if compose != buffer {
+                return Err(SensorError::device(
+                    DRIVER,
+                    ErrorKind::Other,
+                    format!(
+                        "the device puts the {} crop into {} of the {}x{} readout: its scaler cannot fill the readout from that window",
+                        show(got),
+                        show(compose),
+                        w.out.0,
+                        w.out.1
+                    ),
+                ));
+            }
+            w.scaled.push(size);
         }
         let applied = pixel_rect(got);
-        tracing::trace!(window = ?applied, at_ns = fovea_drivers::clock::monotonic_ns(), "V4L2 crop set");
-        self.windowing = Some(Windowing { last: Some((window, applied)), ..w });
+        w.last = Some((window, applied));
         Ok(applied)
     }
 }
