@@ -7,8 +7,9 @@ command -v cargo >/dev/null || { echo "setup: cargo not found; install Rust firs
 
 need=()
 command -v cc >/dev/null || need+=(gcc libc6-dev)           # iceoryx2's and libusb's C parts
-# The v4l crate's bindings are made by bindgen at build time, which loads libclang.
-compgen -G '/usr/lib/llvm-*/lib/libclang.so*' >/dev/null || compgen -G '/usr/lib/x86_64-linux-gnu/libclang*.so*' >/dev/null || need+=(libclang-dev)
+# The v4l crate's bindings are made by bindgen at build time, which loads libclang (not
+# libclang-cpp, which LLVM's own packages install and bindgen cannot use).
+compgen -G '/usr/lib/llvm-*/lib/libclang.so*' >/dev/null || compgen -G '/usr/lib/x86_64-linux-gnu/libclang-[0-9]*.so*' >/dev/null || need+=(libclang-dev)
 if [[ "${1:-}" == "test" ]]; then
   command -v systemd-analyze >/dev/null || need+=(systemd)   # systemd-analyze/-sysusers/-tmpfiles
   command -v python3 >/dev/null || need+=(python3)
