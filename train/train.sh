@@ -91,6 +91,8 @@ case "$what" in
       --iters "${TRACKING_ITERS:-3000}" --out "$out"
     "$here/.venv/bin/python" train_policy.py --task text --data "$datadir/policy-text" \
       --iters "${TEXT_ITERS:-5000}" --out "$out"
+    # What the tracking model relies on (held-out top-1 with inputs blanked).
+    "$here/.venv/bin/python" probe.py --data "$datadir/policy-tracking" --model "$out/fovea-policy-tracking.onnx"
     ;;
   *)
     echo "usage: train/train.sh detector|detector-256|detector-obb|policy" >&2

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
-use fovea_eval::dataset::{PolicyDataSpec, PolicySample, scene_samples};
+use fovea_eval::dataset::{PolicyDataSpec, PolicySample, SceneSamples, scene_samples};
 use fovea_perception::BBox;
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
@@ -189,7 +189,7 @@ pub fn policy(
         .with_context(|| format!("creating {}", args.out.display()))?;
     let next = AtomicU64::new(0);
     let done = AtomicU64::new(0);
-    let results: Mutex<Vec<(u64, Vec<PolicySample>)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<(u64, SceneSamples)>> = Mutex::new(Vec::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     let started = Instant::now();
     eprintln!(
@@ -218,9 +218,10 @@ pub fn policy(
                         Ok(v) => {
                             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
                             eprintln!(
-                                "dataset policy: scene {d}/{} ({} samples), {:.0} s",
+                                "dataset policy: scene {d}/{} ({} samples, {} misnamed left out), {:.0} s",
                                 args.scenes,
-                                v.len(),
+                                v.samples.len(),
+                                v.misnamed,
                                 started.elapsed().as_secs_f64()
                             );
                             crate::common::lock(&results).push((i, v));
@@ -243,8 +244,9 @@ pub fn policy(
     }
     let mut results = results.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
     results.sort_by_key(|r| r.0);
+    let misnamed: usize = results.iter().map(|(_, r)| r.misnamed).sum();
     let samples: Vec<(u64, PolicySample)> =
-        results.into_iter().flat_map(|(i, v)| v.into_iter().map(move |s| (i, s))).collect();
+        results.into_iter().flat_map(|(i, v)| v.samples.into_iter().map(move |s| (i, s))).collect();
     let Some((_, first)) = samples.first() else {
         bail!("no samples: every scene lacked a supervised step")
     };
@@ -283,13 +285,14 @@ pub fn policy(
         "sample_every": spec.sample_every, "explore": spec.explore,
         "roi_dim": r1 - 1, "global_dim": g1 - 1, "cond_dim": c,
         "supervised_frames": supervised,
+        "misnamed_left_out": misnamed,
         "detector": args.detector.display().to_string(),
         "encoder": args.encoder.display().to_string(),
         "seconds": started.elapsed().as_secs_f64(),
     });
     std::fs::write(args.out.join("meta.json"), serde_json::to_string_pretty(&meta)?)?;
     println!(
-        "wrote {m} samples ({supervised:.0} supervised frames) from {} scenes to {} in {:.0} s",
+        "wrote {m} samples ({supervised:.0} supervised frames; {misnamed} misnamed steps left out) from {} scenes to {} in {:.0} s",
         args.scenes,
         args.out.display(),
         started.elapsed().as_secs_f64()

@@ -18,7 +18,8 @@ use fovea_perception::{Tracker, TrackerConfig};
 use fovea_scene::{GroundTruth, ObjectClass, PixelRect, Scene, SceneConfig};
 
 use crate::learned::{
-    OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe, patches_read, targets,
+    OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe, own_slot, patches_read,
+    targets,
 };
 use crate::sim::{Truth, bbox_of, foveated_geometry, frame_view, render};
 
@@ -133,6 +134,16 @@ fn pick_target(first: &[GroundTruth], sw: u32, sh: u32, rng: &mut Rng) -> Option
     Some(of[rng.below(of.len())].id)
 }
 
+/// The samples of one training scene.
+#[derive(Debug, Clone, Default)]
+pub struct SceneSamples {
+    /// The planning steps kept, in frame order.
+    pub samples: Vec<PolicySample>,
+    /// Sampled steps left out because the condition box named another track than the
+    /// target's own (`docs/policy.md`, "Supervision").
+    pub misnamed: usize,
+}
+
 /// Runs training scene `index` and returns its samples.
 ///
 /// # Errors
@@ -142,7 +153,7 @@ pub fn scene_samples(
     index: u64,
     detector: &mut YoloDetector,
     encoder: &mut RoiEncoder,
-) -> Result<Vec<PolicySample>, String> {
+) -> Result<SceneSamples, String> {
     let (cfg, start, budget) = scene_of(spec, index);
     let (sw, sh) = (spec.sensor[0], spec.sensor[1]);
     let scene = Scene::new(cfg).map_err(|e| format!("scene {index}: {e}"))?;
@@ -153,7 +164,7 @@ pub fn scene_samples(
     let target = match spec.task {
         PolicyTask::Tracking => match pick_target(&truth.frames[0], sw, sh, &mut rng) {
             Some(id) => Some(id),
-            None => return Ok(Vec::new()),
+            None => return Ok(SceneSamples::default()),
         },
         PolicyTask::Text => None,
     };
@@ -192,6 +203,7 @@ pub fn scene_samples(
     let mut read: HashSet<u32> = HashSet::new();
     let mut roi_buf = Vec::new();
     let mut samples = Vec::new();
+    let mut misnamed_steps = 0;
     let mut tokens = TokenBatch::default();
     let (mut target_v, mut mask_v) = (Vec::new(), Vec::new());
     for (n, frame) in saliency.iter().enumerate() {
@@ -219,7 +231,7 @@ pub fn scene_samples(
         if !replan && !sample {
             continue;
         }
-        builder.follow_condition(tracker.tracks(), image);
+        let named = builder.follow_condition(tracker.tracks(), image);
         builder.build(seq, tracker.tracks(), image, &mut tokens);
         let slots: Vec<_> = tokens
             .ids
@@ -237,18 +249,29 @@ pub fn scene_samples(
                     .collect()
             })
             .collect();
+        let boxes: Vec<_> = slots.iter().map(|t| g.to_sensor(&t.bbox())).collect();
+        let own = own_slot(&truth, n, &boxes, target);
         targets(
             &truth,
             n,
             &windows,
             target,
+            own,
             &read,
             spec.text_min_height_px,
             spec.max_objects,
             &mut target_v,
             &mut mask_v,
         );
-        if sample && !slots.is_empty() && mask_v.iter().any(|m| *m > 0.0) {
+        // The condition box names another track than the target's own: no input says which
+        // object the target is, so the step teaches nothing learnable (for look-alike
+        // players, only to ignore the box). It is left out of the data; the behaviour policy
+        // still acts on it.
+        let misnamed = own.is_some_and(|i| Some(slots[i].id) != named);
+        if sample && misnamed && !slots.is_empty() {
+            misnamed_steps += 1;
+        }
+        if sample && !misnamed && !slots.is_empty() && mask_v.iter().any(|m| *m > 0.0) {
             samples.push(PolicySample {
                 tokens: tokens.clone(),
                 target: target_v.clone(),
@@ -276,5 +299,5 @@ pub fn scene_samples(
             }
         }
     }
-    Ok(samples)
+    Ok(SceneSamples { samples, misnamed: misnamed_steps })
 }

@@ -194,12 +194,33 @@ pub(crate) fn patches_read(truth: &Truth, n: usize, window: &Window, min_height:
         .collect()
 }
 
+/// The slot whose track is the target at frame `n` by ground truth: the track box (sensor
+/// pixels, `boxes` in slot order) that overlaps the target's true box most, with an IoU of at
+/// least 0.3 (a track that has drifted to a neighbour is not the target).
+pub(crate) fn own_slot(
+    truth: &Truth,
+    n: usize,
+    boxes: &[BBox],
+    target: Option<u32>,
+) -> Option<usize> {
+    let b = truth.find(n, target?)?;
+    boxes
+        .iter()
+        .map(|s| s.iou(&b))
+        .enumerate()
+        .filter(|(_, iou)| *iou >= 0.3)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
 /// The supervision of one planning step (`docs/policy.md`, "Supervision"): for each of the
 /// next `horizon` frames, a distribution over the slots (`ids`, tracks in slot order) and
 /// whether that frame is supervised. `windows[i][k]` is the ROI window following slot `i` in
 /// frame `source + 1 + k` (frame index `n + 1 + k` of `truth`).
 ///
-/// - Tracking (`target = Some(id)`): the slots whose window covers the largest share of the
+/// - Tracking (`target = Some(id)`): the target's own track (`own`, the slot whose track is
+///   the target by ground truth, [`own_slot`]) while its window holds at least half of the
+///   target's true box; otherwise the slots whose window covers the largest share of the
 ///   target's true box, if that share is at least a half; of several such slots, those whose
 ///   window centre is nearest (within a pixel) the target's centre.
 /// - Text (`target = None`): greedily frame by frame, the slots whose window would read the
@@ -212,6 +233,7 @@ pub(crate) fn targets(
     n: usize,
     windows: &[Vec<Window>],
     target: Option<u32>,
+    own: Option<usize>,
     read: &HashSet<u32>,
     min_height: f32,
     max_objects: usize,
@@ -250,6 +272,15 @@ pub(crate) fn targets(
             None => best >= 1.0,
         };
         if !enough {
+            continue;
+        }
+        // The target's own track, while its window holds the target: the choice that names
+        // the target (the condition box is that track's box) and keeps following it.
+        if let Some(i) =
+            own.filter(|&i| target.is_some() && scores.get(i).is_some_and(|s| *s >= 0.5))
+        {
+            out[k * max_objects + i] = 1.0;
+            mask[k] = 1.0;
             continue;
         }
         let mut winners: Vec<usize> = (0..scores.len()).filter(|&i| scores[i] >= best).collect();
@@ -302,23 +333,47 @@ mod tests {
             (1..=4).map(|k| window_on(&truth.find(k, g.id).unwrap(), 600, 400)).collect();
         let windows = vec![on, vec![far; 4]];
         let (mut t, mut m) = (Vec::new(), Vec::new());
-        targets(&truth, 0, &windows, Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        targets(&truth, 0, &windows, Some(g.id), None, &HashSet::new(), 12.0, 3, &mut t, &mut m);
         assert_eq!(m, vec![1.0; 4]);
         for k in 0..4 {
             assert_eq!(&t[k * 3..k * 3 + 3], &[1.0, 0.0, 0.0]);
         }
         // Two slots equally good share the target.
         let windows = vec![windows[0].clone(), windows[0].clone()];
-        targets(&truth, 0, &windows, Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        targets(&truth, 0, &windows, Some(g.id), None, &HashSet::new(), 12.0, 3, &mut t, &mut m);
         assert_eq!(&t[..3], &[0.5, 0.5, 0.0]);
         // Both hold the whole target, but slot 1's window is off its centre: slot 0 wins.
         let shifted: Vec<Window> =
             windows[0].iter().map(|w| Window { x: w.x + 100, ..*w }).collect();
         let windows = vec![windows[0].clone(), shifted];
-        targets(&truth, 0, &windows, Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        targets(&truth, 0, &windows, Some(g.id), None, &HashSet::new(), 12.0, 3, &mut t, &mut m);
         assert_eq!(&t[..3], &[1.0, 0.0, 0.0]);
+        // The target's own track (slot 1) wins while its window holds the target, even off
+        // centre; not once its window has lost it.
+        targets(&truth, 0, &windows, Some(g.id), Some(1), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        assert_eq!(&t[..3], &[0.0, 1.0, 0.0]);
+        let lost = vec![windows[0].clone(), vec![far; 4]];
+        targets(&truth, 0, &lost, Some(g.id), Some(1), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        assert_eq!((m[0], &t[..3]), (1.0, &[1.0, 0.0, 0.0][..]));
+        let b0 = truth.find(0, g.id).unwrap();
+        let boxes =
+            [BBox::new(0.0, 0.0, 5.0, 5.0), b0, BBox::new(b0.x1 + 2.0, b0.y1, b0.x2 + 2.0, b0.y2)];
+        assert_eq!(own_slot(&truth, 0, &boxes, Some(g.id)), Some(1));
+        assert_eq!(own_slot(&truth, 0, &boxes[..1], Some(g.id)), None);
+        assert_eq!(own_slot(&truth, 0, &boxes, None), None);
         // Nobody good: not supervised.
-        targets(&truth, 0, &[vec![far; 4]], Some(g.id), &HashSet::new(), 12.0, 3, &mut t, &mut m);
+        targets(
+            &truth,
+            0,
+            &[vec![far; 4]],
+            Some(g.id),
+            None,
+            &HashSet::new(),
+            12.0,
+            3,
+            &mut t,
+            &mut m,
+        );
         assert_eq!(m, vec![0.0; 4]);
     }
 
@@ -347,13 +402,13 @@ mod tests {
         // (reading it again gains nothing).
         let windows = vec![vec![on, on], vec![far, far]];
         let (mut t, mut m) = (Vec::new(), Vec::new());
-        targets(&truth, 0, &windows, None, &HashSet::new(), 0.0, 2, &mut t, &mut m);
+        targets(&truth, 0, &windows, None, None, &HashSet::new(), 0.0, 2, &mut t, &mut m);
         assert_eq!((m[0], &t[..2]), (1.0, &[1.0, 0.0][..]));
         let gain_again = patches_read(&truth, 2, &on, 0.0).iter().any(|p| *p != patch.id);
         assert!(m[1] == 0.0 || gain_again, "a read patch counted twice");
         // Already read before the plan: nothing to gain from it.
         let read: HashSet<u32> = patches_read(&truth, 1, &on, 0.0).into_iter().collect();
-        targets(&truth, 0, &windows[..1], None, &read, 0.0, 2, &mut t, &mut m);
+        targets(&truth, 0, &windows[..1], None, None, &read, 0.0, 2, &mut t, &mut m);
         assert_eq!(m[0], 0.0);
     }
 }
