@@ -5,9 +5,10 @@ Per object and frame: ROI-encoder features (+ presence flag), RoIAlign global fe
 (+ presence flag), the detection box (+ detected flag); per object and planned frame: the
 motion-predicted box. Two 1D CNNs (separate weights) aggregate the visual streams over T_o
 frames to 64-d each; two MLPs project the concatenated box streams to 32-d each; each part
-has its own LayerNorm; the 192-d concatenation is projected to 128-d. An optional
-conditioning token (target's global features at its initial box, the box, a flag) joins the
-set. A standard 2-layer Transformer encoder (4 heads, 256-d feed-forward, post-norm, ReLU)
+has its own LayerNorm; the 192-d concatenation is projected to 128-d. Box centres also enter
+the box MLPs as sin/cos features. An optional conditioning token (target's global features at
+its initial box, the box, a flag) joins the set; its box is embedded by the detection
+stream's own layers. A standard 2-layer Transformer encoder (4 heads, 256-d feed-forward, post-norm, ReLU)
 with attention masking over padded slots; only object tokens go through the MLP head, which
 gives one logit per planned frame.
 
@@ -54,15 +55,24 @@ class TemporalCNN(nn.Module):
 
 
 class BoxMLP(nn.Module):
-    """[B, N, T, D] concatenated over time -> [B, N, 32]."""
+    """[B, N, T, D] concatenated over time -> [B, N, 32].
 
-    def __init__(self, d_in: int, d_out: int = 32):
+    Each box centre also enters as sin and cos at `octaves` frequencies (pi, 2 pi, ... 32 pi
+    over the image). On the raw coordinates alone the MLP could not tell two neighbouring
+    players apart (about 0.02 of the image), so the policy could not match the conditioning
+    box to its track; with the encoding it can (`docs/policy.md`).
+    """
+
+    def __init__(self, d_in: int, steps: int, d_out: int = 32, octaves: int = 6):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(d_in, 64), nn.ReLU(), nn.Linear(64, d_out))
+        self.register_buffer("freq", math.pi * 2.0 ** torch.arange(octaves, dtype=torch.float32))
+        self.net = nn.Sequential(nn.Linear(d_in + steps * 4 * octaves, 64), nn.ReLU(), nn.Linear(64, d_out))
 
     def forward(self, x):
         b, n = x.shape[:2]
-        return self.net(x.reshape(b, n, -1))
+        xy = x[..., 0:2].unsqueeze(-1) * self.freq  # [B, N, T, 2, octaves]
+        enc = torch.cat([torch.sin(xy), torch.cos(xy)], dim=-1)
+        return self.net(torch.cat([x.reshape(b, n, -1), enc.reshape(b, n, -1)], dim=-1))
 
 
 class EncoderLayer(nn.Module):
@@ -98,14 +108,16 @@ class SetTransformerPolicy(nn.Module):
         super().__init__()
         self.roi_cnn = TemporalCNN(roi_dim + 1)
         self.global_cnn = TemporalCNN(global_dim + 1)
-        self.det_mlp = BoxMLP(history * 5)
-        self.motion_mlp = BoxMLP(horizon * 4)
+        self.det_mlp = BoxMLP(history * 5, history)
+        self.motion_mlp = BoxMLP(horizon * 4, horizon)
         self.ln_roi = nn.LayerNorm(64)
         self.ln_global = nn.LayerNorm(64)
         self.ln_det = nn.LayerNorm(32)
         self.ln_motion = nn.LayerNorm(32)
         self.proj = nn.Linear(192, d)
-        self.cond = nn.Sequential(nn.Linear(global_dim + 5, d), nn.ReLU(), nn.Linear(d, d))
+        self.history = history
+        self.global_dim = global_dim
+        self.cond = nn.Sequential(nn.Linear(global_dim + 1, d), nn.ReLU(), nn.Linear(d, d))
         self.layers = nn.ModuleList([EncoderLayer(d, heads, ff) for _ in range(layers)])
         self.head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, horizon))
 
@@ -117,7 +129,17 @@ class SetTransformerPolicy(nn.Module):
             self.ln_motion(self.motion_mlp(motion)),
         ], dim=-1)
         tokens = self.proj(tokens)
-        x = torch.cat([self.cond(cond).unsqueeze(1), tokens], dim=1)
+        # The conditioning token: an MLP of the target's global features (and the flag), plus
+        # its box embedded exactly as an object's detection stream would embed a box standing
+        # still for T_o frames (the same MLP, LayerNorm and slice of the projection), so that
+        # "this object is the target" is a comparison between like embeddings.
+        g = self.global_dim
+        box, flag = cond[:, g:g + 4], cond[:, g + 4:g + 5]
+        still = torch.cat([box, flag], dim=-1).unsqueeze(1).unsqueeze(1).expand(-1, 1, self.history, -1)
+        cbox = self.ln_det(self.det_mlp(still))[:, 0]
+        det_proj = self.proj.weight[:, 128:160]
+        ctok = self.cond(torch.cat([cond[:, :g], flag], dim=-1)) + torch.matmul(cbox, det_proj.t()) * flag
+        x = torch.cat([ctok.unsqueeze(1), tokens], dim=1)
         valid = torch.cat([torch.ones_like(mask[:, :1]), mask], dim=1)
         key_bias = ((1.0 - valid) * NEG).unsqueeze(1).unsqueeze(1)
         for layer in self.layers:

@@ -26,6 +26,30 @@ def load(folder: Path):
     return arrays, json.loads((folder / "meta.json").read_text())
 
 
+def shift_and_flip(x, shift, flip, reach=0.3):
+    """Training augmentation: every box of a sample (history, predictions, the condition box)
+    mirrored left-right where `flip`, then moved by `shift * reach` (fractions of the image).
+    The supervision does not change, so the policy has to choose by the boxes' relations
+    (which track the condition box names, who is near whom), not by where they sit in the
+    image, which it would otherwise memorise from a few dozen training scenes."""
+    roi, glob, det, motion, mask, cond = x
+    det, motion, cond = det.clone(), motion.clone(), cond.clone()
+    b = det.shape[0]
+    d = shift * reach
+    f = flip.float()
+
+    def move(xy, view):
+        cx = xy[..., 0] * (1.0 - f.view(view)) + (1.0 - xy[..., 0]) * f.view(view)
+        return torch.stack([cx + d[:, 0].view(view), xy[..., 1] + d[:, 1].view(view)], dim=-1)
+
+    live = mask.view(b, -1, 1, 1)
+    det[..., 0:2] = move(det[..., 0:2], (b, 1, 1)) * live
+    motion[..., 0:2] = move(motion[..., 0:2], (b, 1, 1)) * live
+    g = cond.shape[1] - 5
+    cond[:, g:g + 2] = move(cond[:, g:g + 2], (b,)) * cond[:, g + 4:g + 5]
+    return [roi, glob, det, motion, mask, cond]
+
+
 def loss_and_hits(logits, target, tmask):
     logp = torch.log_softmax(logits, dim=-1)
     ce = -(target * logp).sum(-1)
@@ -44,6 +68,7 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parity", type=int, default=4, help="test vectors to record")
+    ap.add_argument("--no-augment", action="store_true", help="train without the box shift/flip augmentation")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
@@ -68,9 +93,12 @@ def main():
 
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
 
-    def batch(idx):
+    def batch(idx, augment=False):
         j = torch.from_numpy(idx)
-        return [t[k][j] for k in INPUTS], t["target"][j], t["target_mask"][j]
+        x = [t[k][j] for k in INPUTS]
+        if augment:
+            x = shift_and_flip(x, torch.rand(len(idx), 2) * 2.0 - 1.0, torch.rand(len(idx)) < 0.5)
+        return x, t["target"][j], t["target_mask"][j]
 
     def validate(subset=True):
         # During training a fixed subset of at most 1,024 validation samples; all at the end.
@@ -92,7 +120,8 @@ def main():
     started = time.time()
     model.train()
     for it in range(args.iters):
-        x, y, tm = batch(rng.choice(train_idx, size=args.batch, replace=len(train_idx) < args.batch))
+        x, y, tm = batch(rng.choice(train_idx, size=args.batch, replace=len(train_idx) < args.batch),
+                         augment=not args.no_augment)
         loss, hits = loss_and_hits(model(*x), y, tm)
         opt.zero_grad()
         loss.backward()
@@ -173,6 +202,8 @@ def main():
         "output": "logits [1, T_p, N]; padded slots -1e4",
         "data": meta,
         "training": {"iterations": args.iters, "batch": args.batch, "optimiser": "AdamW (weight decay 0.01)",
+                     "augmentation": "none" if args.no_augment else
+                     "boxes mirrored left-right (p 0.5) and shifted by up to 0.3 of the image per sample",
                      "lr": args.lr, "schedule": "10% linear warm-up, cosine decay", "grad_clip": 1.0,
                      "seconds": round(seconds, 1), "seed": args.seed, "device": "cpu"},
         "validation": {"loss": vl, "top1_in_target": vh, "uniform_choice_top1_in_target": chance,
