@@ -70,8 +70,18 @@ class BoxMLP(nn.Module):
 
     def forward(self, x):
         b, n = x.shape[:2]
-        xy = x[..., 0:2].unsqueeze(-1) * self.freq  # [B, N, T, 2, octaves]
-        enc = torch.cat([torch.sin(xy), torch.cos(xy)], dim=-1)
+        # sin and cos at pi, the higher octaves by angle doubling (sin 2a = 2 sin a cos a,
+        # cos 2a = 1 - 2 sin^2 a): the same values as sin/cos of x * self.freq, but one Sin
+        # and one Cos on 1/6 of the elements, which tract runs slowly (docs/benchmarks.md).
+        a = x[..., 0:2].unsqueeze(-1) * math.pi  # [B, N, T, 2, 1]
+        s, c = torch.sin(a), torch.cos(a)
+        sines, cosines = [s], [c]
+        for _ in range(self.freq.shape[0] - 1):
+            two_s = 2.0 * s
+            s, c = two_s * c, 1.0 - two_s * s
+            sines.append(s)
+            cosines.append(c)
+        enc = torch.cat(sines + cosines, dim=-1)  # [B, N, T, 2, 2 * octaves]
         return self.net(torch.cat([x.reshape(b, n, -1), enc.reshape(b, n, -1)], dim=-1))
 
 
