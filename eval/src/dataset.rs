@@ -267,16 +267,16 @@ pub fn scene_samples(
         // object the target is, so the step teaches nothing learnable (for look-alike
         // players, only to ignore the box). It is left out of the data; the behaviour policy
         // still acts on it.
-        let misnamed = own.is_some_and(|i| Some(slots[i].id) != named);
-        if sample && misnamed && !slots.is_empty() {
-            misnamed_steps += 1;
-        }
-        if sample && !misnamed && !slots.is_empty() && mask_v.iter().any(|m| *m > 0.0) {
-            samples.push(PolicySample {
-                tokens: tokens.clone(),
-                target: target_v.clone(),
-                target_mask: mask_v.clone(),
-            });
+        if sample && !slots.is_empty() {
+            if own.is_some_and(|i| Some(slots[i].id) != named) {
+                misnamed_steps += 1;
+            } else if mask_v.iter().any(|m| *m > 0.0) {
+                samples.push(PolicySample {
+                    tokens: tokens.clone(),
+                    target: target_v.clone(),
+                    target_mask: mask_v.clone(),
+                });
+            }
         }
         if replan && !slots.is_empty() {
             let explore = rng.next() < spec.explore;
