@@ -36,7 +36,7 @@ pub struct Acquired<'a> {
     pub region: BBox,
 }
 
-impl Acquired<'_> {
+impl<'a> Acquired<'a> {
     /// Image pixels per sensor pixel (horizontal).
     pub fn scale(&self) -> f32 {
         self.view.width as f32 / self.region.width().max(1e-6)
@@ -46,29 +46,72 @@ impl Acquired<'_> {
         x >= self.region.x1 && x < self.region.x2 && y >= self.region.y1 && y < self.region.y2
     }
 
+    /// The constants of [`sample`](Sampler::sample) for this image, computed once per image
+    /// instead of once per sample.
+    fn sampler(&self) -> Sampler<'a> {
+        let v = self.view;
+        Sampler {
+            view: v,
+            region: self.region,
+            sx: v.width as f32 / self.region.width(),
+            sy: v.height as f32 / self.region.height(),
+            u_max: v.width as f32 - 1.0,
+            w_max: v.height as f32 - 1.0,
+            last_col: v.width as usize - 1,
+            last_row: v.height as usize - 1,
+            scale: self.scale(),
+        }
+    }
+}
+
+/// Bilinear sampling of one acquired image.
+struct Sampler<'a> {
+    view: FrameView<'a>,
+    region: BBox,
+    /// Image pixels per sensor pixel.
+    sx: f32,
+    sy: f32,
+    u_max: f32,
+    w_max: f32,
+    last_col: usize,
+    last_row: usize,
+    /// [`Acquired::scale`].
+    scale: f32,
+}
+
+impl Sampler<'_> {
+    fn contains(&self, x: f32, y: f32) -> bool {
+        x >= self.region.x1 && x < self.region.x2 && y >= self.region.y1 && y < self.region.y2
+    }
+
     /// Bilinear sample at sensor point `(x, y)`, RGB in `[0, 1]`.
     fn sample(&self, x: f32, y: f32) -> [f32; 3] {
         let v = &self.view;
-        let sx = v.width as f32 / self.region.width();
-        let sy = v.height as f32 / self.region.height();
-        let u = ((x - self.region.x1) * sx - 0.5).clamp(0.0, v.width as f32 - 1.0);
-        let w = ((y - self.region.y1) * sy - 0.5).clamp(0.0, v.height as f32 - 1.0);
-        let (iu, iw) = (u.floor() as usize, w.floor() as usize);
+        let u = ((x - self.region.x1) * self.sx - 0.5).clamp(0.0, self.u_max);
+        let w = ((y - self.region.y1) * self.sy - 0.5).clamp(0.0, self.w_max);
+        // `u` and `w` are clamped to be non-negative, so truncation is their floor (and
+        // needs no call into libm, which `floor` is without SSE4.1).
+        let (iu, iw) = (u as usize, w as usize);
         let (tu, tw) = (u - iu as f32, w - iw as f32);
-        let (iu1, iw1) = ((iu + 1).min(v.width as usize - 1), (iw + 1).min(v.height as usize - 1));
-        let px = |c: usize, r: usize| -> [f32; 3] {
-            match v.format {
-                FrameFormat::Rgb24 => {
-                    let o = r * v.stride + 3 * c;
-                    [f32::from(v.data[o]), f32::from(v.data[o + 1]), f32::from(v.data[o + 2])]
-                }
-                FrameFormat::Grey8 => {
-                    let g = f32::from(v.data[r * v.stride + c]);
+        let (iu1, iw1) = ((iu + 1).min(self.last_col), (iw + 1).min(self.last_row));
+        let (r0, r1) = (iw * v.stride, iw1 * v.stride);
+        let bytes = v.data;
+        let (a, b, c, d) = match v.format {
+            FrameFormat::Rgb24 => {
+                let px = |o: usize| {
+                    [f32::from(bytes[o]), f32::from(bytes[o + 1]), f32::from(bytes[o + 2])]
+                };
+                let (c0, c1) = (3 * iu, 3 * iu1);
+                (px(r0 + c0), px(r0 + c1), px(r1 + c0), px(r1 + c1))
+            }
+            FrameFormat::Grey8 => {
+                let px = |o: usize| {
+                    let g = f32::from(bytes[o]);
                     [g, g, g]
-                }
+                };
+                (px(r0 + iu), px(r0 + iu1), px(r1 + iu), px(r1 + iu1))
             }
         };
-        let (a, b, c, d) = (px(iu, iw), px(iu1, iw), px(iu, iw1), px(iu1, iw1));
         let mut out = [0.0; 3];
         for k in 0..3 {
             let top = a[k] + (b[k] - a[k]) * tu;
@@ -171,6 +214,7 @@ pub struct CorrelationTracker {
     initialised: bool,
     // Scratch.
     patch: Vec<[f32; 3]>,
+    grey: Vec<f32>,
     feat: Vec<f32>,
     feat_f: Vec<Complex32>,
     tmp: Vec<Complex32>,
@@ -194,36 +238,53 @@ struct Fft2 {
     col: Arc<dyn Fft<f32>>,
     row_inv: Arc<dyn Fft<f32>>,
     col_inv: Arc<dyn Fft<f32>>,
-    column: Vec<Complex32>,
+    /// The grid transposed (`w` columns of `h`), so that one call transforms every column.
+    columns: Vec<Complex32>,
+    /// rustfft's scratch, allocated once (its `process` allocates it on every call).
+    scratch: Vec<Complex32>,
 }
 
 impl Fft2 {
     fn new(h: usize, w: usize) -> Self {
         let mut p = FftPlanner::new();
+        let (row, col) = (p.plan_fft_forward(w), p.plan_fft_forward(h));
+        let (row_inv, col_inv) = (p.plan_fft_inverse(w), p.plan_fft_inverse(h));
+        let scratch = [&row, &col, &row_inv, &col_inv]
+            .iter()
+            .map(|f| f.get_inplace_scratch_len())
+            .max()
+            .unwrap_or(0);
         Self {
             w,
             h,
-            row: p.plan_fft_forward(w),
-            col: p.plan_fft_forward(h),
-            row_inv: p.plan_fft_inverse(w),
-            col_inv: p.plan_fft_inverse(h),
-            column: vec![Complex32::new(0.0, 0.0); h],
+            row,
+            col,
+            row_inv,
+            col_inv,
+            columns: vec![Complex32::new(0.0, 0.0); w * h],
+            scratch: vec![Complex32::new(0.0, 0.0); scratch],
         }
     }
 
     fn run(&mut self, data: &mut [Complex32], inverse: bool) {
         let (row, col) =
             if inverse { (&self.row_inv, &self.col_inv) } else { (&self.row, &self.col) };
-        for r in data.chunks_exact_mut(self.w) {
-            row.process(r);
-        }
-        for x in 0..self.w {
-            for y in 0..self.h {
-                self.column[y] = data[y * self.w + x];
+        let (w, h) = (self.w, self.h);
+        // Every row, then every column, each in one call (rustfft transforms each chunk of a
+        // longer buffer in turn).
+        row.process_with_scratch(data, &mut self.scratch[..row.get_inplace_scratch_len()]);
+        for (y, r) in data.chunks_exact(w).enumerate() {
+            for (x, v) in r.iter().enumerate() {
+                self.columns[x * h + y] = *v;
             }
-            col.process(&mut self.column);
-            for y in 0..self.h {
-                data[y * self.w + x] = self.column[y];
+        }
+        col.process_with_scratch(
+            &mut self.columns,
+            &mut self.scratch[..col.get_inplace_scratch_len()],
+        );
+        for (y, r) in data.chunks_exact_mut(w).enumerate() {
+            for (x, v) in r.iter_mut().enumerate() {
+                *v = self.columns[x * h + y];
             }
         }
         if inverse {
@@ -254,6 +315,7 @@ impl CorrelationTracker {
             fft: None,
             initialised: false,
             patch: Vec::new(),
+            grey: Vec::new(),
             feat: Vec::new(),
             feat_f: Vec::new(),
             tmp: Vec::new(),
@@ -403,36 +465,45 @@ impl CorrelationTracker {
         self.patch.resize(tw * th, [0.0; 3]);
         let x0 = centre.0 - 0.5 * tw as f32 * z;
         let y0 = centre.1 - 0.5 * th as f32 * z;
+        let samplers: Vec<Sampler<'_>> = sources.iter().map(Acquired::sampler).collect();
         for ty in 0..th {
             for tx in 0..tw {
                 let (sx, sy) = (x0 + (tx as f32 + 0.5) * z, y0 + (ty as f32 + 0.5) * z);
-                self.patch[ty * tw + tx] = sample_footprint(sources, sx, sy, z);
+                self.patch[ty * tw + tx] = sample_footprint(&samplers, sx, sy, z);
             }
         }
         // Per-cell HOG (gradient orientation histogram of the grey image), grey mean and colour.
         let n = gh * gw;
         self.feat.clear();
         self.feat.resize(CHANNELS * n, 0.0);
-        let grey = |p: [f32; 3]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+        // Grey once per template pixel: each is read five times below.
+        self.grey.clear();
+        self.grey.extend(self.patch.iter().map(|p| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2]));
         for ty in 0..th {
             for tx in 0..tw {
-                let at = |x: usize, y: usize| grey(self.patch[y * tw + x]);
+                let at = |x: usize, y: usize| self.grey[y * tw + x];
                 let gx = at((tx + 1).min(tw - 1), ty) - at(tx.saturating_sub(1), ty);
                 let gy = at(tx, (ty + 1).min(th - 1)) - at(tx, ty.saturating_sub(1));
                 let mag = (gx * gx + gy * gy).sqrt();
-                let mut ang = gy.atan2(gx);
-                if ang < 0.0 {
-                    ang += std::f32::consts::PI;
-                }
-                let b = ang / std::f32::consts::PI * ORIENTATIONS as f32;
-                let b0 = (b.floor() as usize) % ORIENTATIONS;
-                let b1 = (b0 + 1) % ORIENTATIONS;
-                let t = b - b.floor();
                 let c = (ty / cell) * gw + tx / cell;
-                self.feat[b0 * n + c] += mag * (1.0 - t);
-                self.feat[b1 * n + c] += mag * t;
+                // No gradient adds nothing (the bins only ever hold sums of non-negative
+                // terms): skip its angle, the costliest call here.
+                if mag > 0.0 {
+                    let mut ang = gy.atan2(gx);
+                    if ang < 0.0 {
+                        ang += std::f32::consts::PI;
+                    }
+                    let b = ang / std::f32::consts::PI * ORIENTATIONS as f32;
+                    // `b` is in [0, 9]: truncation is its floor.
+                    let fb = b as usize;
+                    let b0 = fb % ORIENTATIONS;
+                    let b1 = (b0 + 1) % ORIENTATIONS;
+                    let t = b - fb as f32;
+                    self.feat[b0 * n + c] += mag * (1.0 - t);
+                    self.feat[b1 * n + c] += mag * t;
+                }
                 let p = self.patch[ty * tw + tx];
-                self.feat[9 * n + c] += grey(p);
+                self.feat[9 * n + c] += self.grey[ty * tw + tx];
                 self.feat[10 * n + c] += p[0] - p[1];
                 self.feat[11 * n + c] += p[2] - 0.5 * (p[0] + p[1]);
             }
@@ -580,10 +651,10 @@ fn primary(sources: &[Acquired<'_>], p: (f32, f32)) -> Option<usize> {
 
 /// The colour at sensor point `(x, y)` averaged over a footprint `z` sensor pixels wide, from
 /// the first image that holds the point (black outside every image).
-fn sample_footprint(sources: &[Acquired<'_>], x: f32, y: f32, z: f32) -> [f32; 3] {
+fn sample_footprint(sources: &[Sampler<'_>], x: f32, y: f32, z: f32) -> [f32; 3] {
     let Some(s) = sources.iter().find(|s| s.contains(x, y)) else { return [0.0; 3] };
     // Taps per axis: enough to cover the footprint at the image's own pixel size.
-    let taps = ((z * s.scale()).ceil() as usize).clamp(1, 4);
+    let taps = ((z * s.scale).ceil() as usize).clamp(1, 4);
     if taps == 1 {
         return s.sample(x, y);
     }
@@ -740,7 +811,8 @@ mod tests {
         assert_eq!(primary(&srcs, (30.0, 30.0)), Some(0));
         assert_eq!(primary(&srcs, (10.0, 30.0)), Some(1));
         assert_eq!(primary(&srcs, (130.0, 30.0)), None);
-        assert!((sample_footprint(&srcs, 30.0, 30.0, 2.0)[0] - 200.0 / 255.0).abs() < 1e-3);
-        assert!((sample_footprint(&srcs, 10.0, 30.0, 2.0)[0] - 50.0 / 255.0).abs() < 1e-3);
+        let samplers = [roi.sampler(), ffov.sampler()];
+        assert!((sample_footprint(&samplers, 30.0, 30.0, 2.0)[0] - 200.0 / 255.0).abs() < 1e-3);
+        assert!((sample_footprint(&samplers, 10.0, 30.0, 2.0)[0] - 50.0 / 255.0).abs() < 1e-3);
     }
 }
