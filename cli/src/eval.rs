@@ -11,8 +11,8 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use fovea_eval::report::{aggregate, markdown, svg};
 use fovea_eval::{
-    EvalSpec, Kind, LearnedModels, Method, Models, RunResult, Source, Task, Video, replicate_full,
-    run_scene_budget, scene_config,
+    EvalSpec, Kind, LearnedModels, Method, Models, RunResult, Source, Task, Video, progress_steps,
+    replicate_full, run_scene_budget, scene_config,
 };
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, YoloDetector};
@@ -90,16 +90,6 @@ fn load(bytes: &[u8], confidence: f32) -> anyhow::Result<YoloDetector> {
     Ok(YoloDetector::new(bytes, cfg)?)
 }
 
-/// Progress lines one (scene, budget) job reports: the saliency pass (when a foveated method
-/// runs) and one per method; the full-resolution reference runs at the first budget only.
-fn progress_steps(spec: &EvalSpec, budget: f64) -> usize {
-    let mut n = spec.methods.len();
-    if spec.methods.contains(&Method::Full) && spec.budgets.first() != Some(&budget) {
-        n -= 1;
-    }
-    n + usize::from(spec.methods.iter().any(|m| m.is_foveated()))
-}
-
 fn reader(det: &[u8], rec: &[u8]) -> anyhow::Result<TextReader> {
     Ok(TextReader::new(det, rec, OcrConfig::default())?)
 }
@@ -164,7 +154,7 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
 
     let jobs: Vec<(usize, f64)> =
         (0..spec.scenes.len()).flat_map(|s| spec.budgets.iter().map(move |b| (s, *b))).collect();
-    let total: usize = jobs.iter().map(|&(_, b)| progress_steps(&spec, b)).sum();
+    let total: usize = jobs.iter().map(|&(s, b)| progress_steps(&spec, &spec.scenes[s], b)).sum();
     let done = AtomicUsize::new(0);
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<RunResult>> = Mutex::new(Vec::new());

@@ -353,6 +353,14 @@ pub fn run_scene_budget(
     let ctx = Ctx { spec, scene, truth: &truth, start, sensor: (sw, sh) };
     let mut reads = ReadCache::default();
     let mut results = Vec::new();
+    // The spatial baseline's whole field, shared by its runs of every task.
+    let spatial = spec
+        .methods
+        .contains(&Method::Spatial)
+        .then(|| WholeField::spatial((sw, sh), budget.sqrt(), n_frames));
+    // Tracking runs are scored after every method's acquisition is known, target by target,
+    // all methods in lock-step (`score_tracking`).
+    let mut tracking: Vec<TrackingRun<'_>> = Vec::new();
     for &method in &spec.methods {
         if method == Method::Full && budget != spec.budgets[0] {
             // The reference ignores the budget: run at the first budget only and copied to
@@ -418,15 +426,19 @@ pub fn run_scene_budget(
                 .collect();
             runs.push((task, target, acquired));
         }
-        let spatial = (method == Method::Spatial)
-            .then(|| WholeField::spatial((sw, sh), budget.sqrt(), n_frames));
-        let whole = if method.is_foveated() { Some(&ffov) } else { spatial.as_ref() };
-        for (task, target, acquired) in &runs {
+        let whole = if method.is_foveated() {
+            Some(&ffov)
+        } else if method == Method::Spatial {
+            spatial.as_ref()
+        } else {
+            None
+        };
+        for (task, target, acquired) in runs {
             let mut r = RunResult {
                 seed: scene_spec.seed,
                 budget,
                 method,
-                task: *task,
+                task,
                 target: target.map(|t| t.0),
                 iou: None,
                 target_in_roi: 0.0,
@@ -435,14 +447,14 @@ pub fn run_scene_budget(
                 text_read: 0,
                 text_total: 0,
                 reads: 0,
-                pixels_read: pixels_read(acquired, sw, sh),
+                pixels_read: pixels_read(&acquired, sw, sh),
                 frames: n_frames,
             };
             match (task, target) {
                 (Task::Text, _) => match models.reader.as_deref_mut() {
                     Some(reader) => {
                         if let Err(e) =
-                            score_text(&ctx, acquired, whole, reader, &mut reads, &mut r)
+                            score_text(&ctx, &acquired, whole, reader, &mut reads, &mut r)
                         {
                             models
                                 .errors
@@ -451,14 +463,48 @@ pub fn run_scene_budget(
                     }
                     None => models.errors.push("the text task needs the text reader".into()),
                 },
-                (_, Some((id, _))) => score_tracking(&ctx, acquired, whole, *id, &mut r),
+                (_, Some((id, _))) => {
+                    tracking.push(TrackingRun { result: r, acquired, whole, id });
+                    continue;
+                }
                 (_, None) => {}
             }
             results.push(r);
         }
         progress(&format!("scene {} budget {budget}: {}", scene_spec.seed, method.name()));
     }
+    // Every tracking task's targets, each with all its methods at once.
+    for &task in tasks.iter().filter(|t| t.is_tracking()) {
+        let ids: Vec<u32> =
+            targets_of(task, scene_spec, &truth, (sw, sh)).into_iter().map(|(id, _)| id).collect();
+        let mut forked = 0;
+        for id in ids {
+            let (mut runs, rest): (Vec<_>, Vec<_>) =
+                tracking.drain(..).partition(|t| t.result.task == task && t.id == id);
+            tracking = rest;
+            forked += score_tracking(&ctx, &mut runs, id);
+            results.extend(runs.into_iter().map(|t| t.result));
+        }
+        progress(&format!(
+            "scene {} budget {budget}: {} tracked ({forked} distinct trackers)",
+            scene_spec.seed,
+            task.name()
+        ));
+    }
+    results.extend(tracking.into_iter().map(|t| t.result));
     results
+}
+
+/// The number of progress steps [`run_scene_budget`] reports for one scene at one budget:
+/// the saliency pass (when a foveated method runs), each method's acquisition, and each
+/// tracking task's lock-step scoring.
+pub fn progress_steps(spec: &EvalSpec, scene: &SceneSpec, budget: f64) -> usize {
+    let mut n = spec.methods.len();
+    if spec.methods.contains(&Method::Full) && spec.budgets.first() != Some(&budget) {
+        n -= 1;
+    }
+    let tracking = spec.tasks_of(scene).iter().filter(|t| t.is_tracking()).count();
+    n + usize::from(spec.methods.iter().any(|m| m.is_foveated())) + tracking
 }
 
 fn pixels_read(acquired: &[Acquisition], sw: u32, sh: u32) -> f64 {
@@ -747,14 +793,7 @@ struct RegionPixels {
 impl RegionPixels {
     /// Renders the full-resolution pixels `a` acquired of `region` in frame `n`.
     fn fill(&mut self, ctx: &Ctx<'_>, n: usize, a: &Acquisition, region: &BBox) {
-        let area = if let Some(w) = a.roi {
-            Some(w.bbox())
-        } else if a.full {
-            Some(sensor_box(ctx))
-        } else {
-            None
-        };
-        self.sharp_rect = area.and_then(|w| pixel_rect(region, &w));
+        self.sharp_rect = sharp_rect(ctx, a, region);
         if let Some(r) = self.sharp_rect {
             render(ctx.scene, ctx.start + n as u64, r, r.width, r.height, &mut self.sharp);
         }
@@ -780,6 +819,18 @@ impl RegionPixels {
     }
 }
 
+/// The part of `region` that `a` acquired at full resolution (in its ROI, or in a full frame).
+fn sharp_rect(ctx: &Ctx<'_>, a: &Acquisition, region: &BBox) -> Option<PixelRect> {
+    let area = if let Some(w) = a.roi {
+        Some(w.bbox())
+    } else if a.full {
+        Some(sensor_box(ctx))
+    } else {
+        None
+    };
+    area.and_then(|w| pixel_rect(region, &w))
+}
+
 /// The whole-field image a method acquired in frame `n` (its FFoV, or the spatial baseline's
 /// downsampled frame), if it acquired one.
 fn whole_image<'a>(
@@ -798,44 +849,122 @@ fn visible_fraction(b: &BBox, sw: u32, sh: u32) -> f32 {
     if b.area() <= 0.0 { 0.0 } else { c.area() / b.area() }
 }
 
-/// The downstream tracker on one target, frame by frame, through what `acquired` read.
-fn score_tracking(
-    ctx: &Ctx<'_>,
-    acquired: &[Acquisition],
-    field: Option<&WholeField>,
+/// One method's run on one tracking target, waiting for [`score_tracking`].
+struct TrackingRun<'a> {
+    result: RunResult,
+    acquired: Vec<Acquisition>,
+    /// The whole-field images the method acquired (its FFoV, or the spatial frame).
+    whole: Option<&'a WholeField>,
     id: u32,
-    r: &mut RunResult,
-) {
+}
+
+/// What a tracker is given of a frame: the full-resolution rectangle of its search region
+/// and which whole-field image (by address: one image per field and frame).
+#[derive(PartialEq)]
+struct PixelsKey {
+    sharp: Option<PixelRect>,
+    whole: Option<*const u8>,
+}
+
+/// Methods whose trackers have been given the same pixels in every frame so far, and their
+/// (one) tracker.
+struct Group {
+    tracker: CorrelationTracker,
+    members: Vec<usize>,
+}
+
+/// The downstream tracker on target `id`, frame by frame, for each of `runs` through what its
+/// method acquired; returns how many distinct trackers it ran.
+///
+/// Each method's result is that of a tracker of its own: the tracker is pure, so methods
+/// that gave it the same pixels (the same full-resolution part of its search region and the
+/// same whole-field image) in every frame so far have equal trackers. They share one, and a
+/// group splits, its tracker cloned, at the first frame where their pixels differ.
+fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize {
     let (sw, sh) = ctx.sensor;
-    let Some(first) = ctx.truth.find(0, id) else { return };
-    let mut t = CorrelationTracker::new(SotConfig::default());
+    let Some(first) = ctx.truth.find(0, id) else { return 0 };
+    if runs.is_empty() {
+        return 0;
+    }
+    let n_frames = runs.iter().map(|r| r.acquired.len()).min().unwrap_or(0);
+    let mut groups = vec![Group {
+        tracker: CorrelationTracker::new(SotConfig::default()),
+        members: (0..runs.len()).collect(),
+    }];
+    let mut trackers = 1;
+    // Per run: IoU sum, frames scored, frames with the target in full-resolution pixels.
+    let mut acc = vec![(0.0f64, 0usize, 0usize); runs.len()];
     let mut px = RegionPixels::default();
-    let (mut iou_sum, mut scored, mut in_roi) = (0.0f64, 0usize, 0usize);
-    for (n, a) in acquired.iter().enumerate() {
-        let region = if n == 0 { t.init_region(first) } else { t.search_region() };
-        px.fill(ctx, n, a, &region);
-        let whole = whole_image(ctx, n, a, field);
-        let sources = px.sources(ctx, whole);
-        if n == 0 {
-            t.init(&sources, first);
-            continue;
-        }
-        let step = t.update(&sources);
+    for n in 0..n_frames {
         let gt = ctx.truth.find(n, id);
-        if let Some(g) = gt {
-            let sharp = match a.roi {
-                Some(w) => g.is_inside(&w.bbox(), 0.0),
-                None => a.full,
+        let mut next = Vec::with_capacity(groups.len());
+        for group in groups {
+            let region = if n == 0 {
+                group.tracker.init_region(first)
+            } else {
+                group.tracker.search_region()
             };
-            in_roi += usize::from(sharp);
-            if visible_fraction(&g, sw, sh) >= 0.5 {
-                iou_sum += f64::from(step.bbox.iou(&g));
-                scored += 1;
+            let mut parts: Vec<(PixelsKey, Vec<usize>)> = Vec::new();
+            for &m in &group.members {
+                let a = &runs[m].acquired[n];
+                let key = PixelsKey {
+                    sharp: sharp_rect(ctx, a, &region),
+                    whole: whole_image(ctx, n, a, runs[m].whole).map(|(d, _, _)| d.as_ptr()),
+                };
+                match parts.iter_mut().find(|(k, _)| *k == key) {
+                    Some((_, v)) => v.push(m),
+                    None => parts.push((key, vec![m])),
+                }
+            }
+            trackers += parts.len() - 1;
+            let last = parts.len() - 1;
+            let mut base = Some(group.tracker);
+            for (i, (_, members)) in parts.into_iter().enumerate() {
+                let mut t = match base.take() {
+                    Some(t) if i < last => {
+                        let copy = t.clone();
+                        base = Some(t);
+                        copy
+                    }
+                    Some(t) => t,
+                    None => continue, // unreachable: the last part takes the tracker
+                };
+                let lead = &runs[members[0]];
+                let a = &lead.acquired[n];
+                px.fill(ctx, n, a, &region);
+                let whole = whole_image(ctx, n, a, lead.whole);
+                let sources = px.sources(ctx, whole);
+                if n == 0 {
+                    t.init(&sources, first);
+                } else {
+                    let step = t.update(&sources);
+                    if let Some(g) = gt {
+                        let seen = visible_fraction(&g, sw, sh) >= 0.5;
+                        let iou = f64::from(step.bbox.iou(&g));
+                        for &m in &members {
+                            let a = &runs[m].acquired[n];
+                            let sharp = match a.roi {
+                                Some(w) => g.is_inside(&w.bbox(), 0.0),
+                                None => a.full,
+                            };
+                            acc[m].2 += usize::from(sharp);
+                            if seen {
+                                acc[m].0 += iou;
+                                acc[m].1 += 1;
+                            }
+                        }
+                    }
+                }
+                next.push(Group { tracker: t, members });
             }
         }
+        groups = next;
     }
-    r.iou = (scored > 0).then(|| iou_sum / scored as f64);
-    r.target_in_roi = in_roi as f64 / (acquired.len() - 1).max(1) as f64;
+    for (run, (iou_sum, scored, in_roi)) in runs.iter_mut().zip(acc) {
+        run.result.iou = (scored > 0).then(|| iou_sum / scored as f64);
+        run.result.target_in_roi = in_roi as f64 / (run.acquired.len() - 1).max(1) as f64;
+    }
+    trackers
 }
 
 /// One reading of one word: what was read and how close it came.
@@ -978,4 +1107,102 @@ fn score_text(
     });
     r.target_in_roi = frames_with_text as f64 / acquired.len().max(1) as f64;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use fovea_scene::Scene;
+
+    use super::*;
+
+    const SPEC: &str = r#"
+frames = 40
+budgets = [0.125]
+methods = ["oracle", "fixed"]
+tasks = ["player"]
+
+[[scene]]
+seed = 7
+camera = "broadcast"
+"#;
+
+    fn run<'a>(
+        acquired: Vec<Acquisition>,
+        whole: Option<&'a WholeField>,
+        id: u32,
+    ) -> TrackingRun<'a> {
+        TrackingRun {
+            result: RunResult {
+                seed: 7,
+                budget: 0.125,
+                method: Method::Fixed,
+                task: Task::Player,
+                target: Some(id),
+                iou: None,
+                target_in_roi: 0.0,
+                text_recall: None,
+                char_accuracy: None,
+                text_read: 0,
+                text_total: 0,
+                reads: 0,
+                pixels_read: 0.0,
+                frames: acquired.len(),
+            },
+            acquired,
+            whole,
+            id,
+        }
+    }
+
+    #[test]
+    fn methods_tracked_in_lock_step_score_as_each_alone() {
+        let spec = EvalSpec::parse(SPEC).expect("spec");
+        let scene_spec = &spec.scenes[0];
+        let scene = Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene"));
+        let (sw, sh) = scene.sensor();
+        let n = spec.frames as usize;
+        let truth = Truth::of(&scene, 0, n);
+        let ctx = Ctx { spec: &spec, scene: &scene, truth: &truth, start: 0, sensor: (sw, sh) };
+        let (id, _) = targets_of(Task::Player, scene_spec, &truth, (sw, sh))[0];
+        let (g, fw, fh) = foveated_geometry(sw, sh, 0.125);
+        let ffov = WholeField::new(fw, fh, n);
+        let scale = Some(f64::from(fw) / f64::from(sw));
+        let on_target = |k: usize| {
+            let b = truth.find(k, id).unwrap_or_else(|| g.centre().bbox());
+            let (cx, cy) = b.centre();
+            g.window_at(cx, cy)
+        };
+        let roi = |w: Window| Acquisition { full: false, roi: Some(w), whole_scale: scale };
+        // The target in the ROI; a fixed ROI (twice: they must share a tracker); the ROI on
+        // the target for 12 frames and then fixed (shares with the first, then splits); a full
+        // frame every fourth frame and nothing between.
+        let follow: Vec<Acquisition> = (0..n).map(|k| roi(on_target(k))).collect();
+        let fixed: Vec<Acquisition> = (0..n).map(|_| roi(g.centre())).collect();
+        let switch: Vec<Acquisition> =
+            (0..n).map(|k| roi(if k < 12 { on_target(k) } else { g.centre() })).collect();
+        let temporal: Vec<Acquisition> = (0..n)
+            .map(|k| Acquisition { full: k % 4 == 0, roi: None, whole_scale: None })
+            .collect();
+        let all = [
+            (follow, Some(&ffov)),
+            (fixed.clone(), Some(&ffov)),
+            (fixed, Some(&ffov)),
+            (switch, Some(&ffov)),
+            (temporal, None),
+        ];
+        let mut together: Vec<TrackingRun<'_>> =
+            all.iter().map(|(a, w)| run(a.clone(), *w, id)).collect();
+        let trackers = score_tracking(&ctx, &mut together, id);
+        assert!(trackers < together.len(), "{trackers} trackers for {} runs", together.len());
+        for (t, (a, w)) in together.iter().zip(&all) {
+            let mut alone = [run(a.clone(), *w, id)];
+            assert_eq!(score_tracking(&ctx, &mut alone, id), 1);
+            assert!(t.result.iou.is_some());
+            assert_eq!(t.result.iou, alone[0].result.iou);
+            assert_eq!(t.result.target_in_roi, alone[0].result.target_in_roi);
+        }
+        // The copies of one acquisition score the same; different acquisitions do not.
+        assert_eq!(together[1].result.iou, together[2].result.iou);
+        assert_ne!(together[0].result.target_in_roi, together[1].result.target_in_roi);
+    }
 }

@@ -191,7 +191,8 @@ pub struct SotStep {
 const CHANNELS: usize = 12;
 const ORIENTATIONS: usize = 9;
 
-/// The kernelized correlation filter tracker.
+/// The kernelized correlation filter tracker. A clone carries on from the same state.
+#[derive(Clone)]
 pub struct CorrelationTracker {
     config: SotConfig,
     /// Target centre and size, sensor pixels.
@@ -231,6 +232,7 @@ impl std::fmt::Debug for CorrelationTracker {
 }
 
 /// Row-then-column 2-D FFT of a `h × w` grid.
+#[derive(Clone)]
 struct Fft2 {
     w: usize,
     h: usize,
