@@ -62,20 +62,43 @@ fn splitmix(mut z: u64) -> u64 {
 /// Mean of `values` and its 95 % percentile-bootstrap interval from `resamples` resamples
 /// drawn with a fixed seed (the same values always give the same interval).
 pub fn bootstrap(values: &[f64], resamples: u32, seed: u64) -> Option<Stat> {
-    let n = values.len();
+    let keyed: Vec<(u64, f64)> = values.iter().enumerate().map(|(i, &v)| (i as u64, v)).collect();
+    bootstrap_by_scene(&keyed, resamples, seed)
+}
+
+/// [`bootstrap`] over scenes when a scene holds several values (footage: one per target),
+/// `values` as `(scene, value)`: each resample draws whole scenes and takes the mean of the
+/// values they hold, so the targets of one clip, which are not independent of each other,
+/// are one draw. `Stat::n` counts scenes. With one value per scene it is [`bootstrap`], draw
+/// for draw.
+pub fn bootstrap_by_scene(values: &[(u64, f64)], resamples: u32, seed: u64) -> Option<Stat> {
+    // Per scene, in order of first appearance: the sum and the count of its values.
+    let mut scenes: Vec<(u64, f64, usize)> = Vec::new();
+    for &(scene, v) in values {
+        match scenes.iter_mut().find(|c| c.0 == scene) {
+            Some(c) => {
+                c.1 += v;
+                c.2 += 1;
+            }
+            None => scenes.push((scene, v, 1)),
+        }
+    }
+    let n = scenes.len();
     if n == 0 {
         return None;
     }
-    let mean = values.iter().sum::<f64>() / n as f64;
+    let mean = values.iter().map(|v| v.1).sum::<f64>() / values.len() as f64;
     let mut state = splitmix(seed ^ 0x5eed);
     let mut means: Vec<f64> = (0..resamples.max(1))
         .map(|_| {
-            let mut sum = 0.0;
+            let (mut sum, mut count) = (0.0, 0usize);
             for _ in 0..n {
                 state = splitmix(state);
-                sum += values[(state % n as u64) as usize];
+                let c = &scenes[(state % n as u64) as usize];
+                sum += c.1;
+                count += c.2;
             }
-            sum / n as f64
+            sum / count as f64
         })
         .collect();
     means.sort_by(f64::total_cmp);
@@ -107,8 +130,9 @@ pub fn aggregate(results: &[RunResult], resamples: u32) -> Vec<Cell> {
         .iter()
         .map(|(&(task, method, b), rs)| {
             let seed = splitmix(task as u64 * 131 + method as u64 * 7 + b);
-            let values = |f: &dyn Fn(&RunResult) -> Option<f64>| -> Vec<f64> {
-                rs.iter().filter_map(|r| f(r)).collect()
+            // Every interval is over scenes: the runs of one scene are drawn together.
+            let values = |f: &dyn Fn(&RunResult) -> Option<f64>| -> Vec<(u64, f64)> {
+                rs.iter().filter_map(|r| f(r).map(|v| (r.seed, v))).collect()
             };
             let mine = by_seed(task, method, b);
             let paired = |base: Method| -> Option<Stat> {
@@ -116,21 +140,24 @@ pub fn aggregate(results: &[RunResult], resamples: u32) -> Vec<Cell> {
                     return None;
                 }
                 let other = by_seed(task, base, b);
-                let d: Vec<f64> =
-                    mine.iter().filter_map(|(s, v)| other.get(s).map(|o| v - o)).collect();
-                bootstrap(&d, resamples, seed ^ base as u64)
+                let d: Vec<(u64, f64)> =
+                    mine.iter().filter_map(|(s, v)| other.get(s).map(|o| (s.0, v - o))).collect();
+                bootstrap_by_scene(&d, resamples, seed ^ base as u64)
             };
+            let mut scenes: Vec<u64> = rs.iter().map(|r| r.seed).collect();
+            scenes.sort_unstable();
+            scenes.dedup();
             Cell {
                 task,
                 method,
                 budget: rs[0].budget,
-                score: bootstrap(&values(&score_of), resamples, seed),
-                char_accuracy: bootstrap(
+                score: bootstrap_by_scene(&values(&score_of), resamples, seed),
+                char_accuracy: bootstrap_by_scene(
                     &values(&|r: &RunResult| r.char_accuracy),
                     resamples,
                     seed ^ 1,
                 ),
-                target_in_roi: bootstrap(
+                target_in_roi: bootstrap_by_scene(
                     &values(&|r: &RunResult| Some(r.target_in_roi)),
                     resamples,
                     seed ^ 2,
@@ -138,7 +165,7 @@ pub fn aggregate(results: &[RunResult], resamples: u32) -> Vec<Cell> {
                 minus_spatial: paired(Method::Spatial),
                 minus_temporal: paired(Method::Temporal),
                 pixels_read: rs.iter().map(|r| r.pixels_read).sum::<f64>() / rs.len() as f64,
-                scenes: rs.len(),
+                scenes: scenes.len(),
             }
         })
         .collect()
@@ -403,6 +430,27 @@ mod tests {
         assert!(tight.hi - tight.lo < 0.02, "{tight:?}");
         assert_eq!(bootstrap(&[0.1, 0.9, 0.2, 0.8, 0.5], 2000, 1), Some(spread), "seeded");
         assert_eq!(bootstrap(&[], 100, 1), None);
+    }
+
+    #[test]
+    fn targets_of_one_scene_are_drawn_together() {
+        // One value per scene: the same draws as `bootstrap`.
+        let one: Vec<(u64, f64)> =
+            [0.1, 0.9, 0.2, 0.8, 0.5].iter().enumerate().map(|(i, &v)| (i as u64 * 7, v)).collect();
+        assert_eq!(
+            bootstrap_by_scene(&one, 2000, 3),
+            bootstrap(&[0.1, 0.9, 0.2, 0.8, 0.5], 2000, 3)
+        );
+        // Two scenes of five equal targets each: as uncertain as two values, not ten.
+        let clustered: Vec<(u64, f64)> =
+            (0..10).map(|i| (u64::from(i >= 5), if i < 5 { 0.2 } else { 0.8 })).collect();
+        let by_scene = bootstrap_by_scene(&clustered, 2000, 3).unwrap();
+        let by_run =
+            bootstrap(&clustered.iter().map(|c| c.1).collect::<Vec<_>>(), 2000, 3).unwrap();
+        assert_eq!(by_scene.n, 2);
+        assert!((by_scene.mean - 0.5).abs() < 1e-12);
+        assert!(by_scene.hi - by_scene.lo > 0.5, "{by_scene:?}");
+        assert!(by_run.hi - by_run.lo < by_scene.hi - by_scene.lo, "{by_run:?}");
     }
 
     #[test]
