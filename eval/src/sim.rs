@@ -79,6 +79,36 @@ pub struct RunResult {
     pub frames: usize,
 }
 
+impl RunResult {
+    /// A run not yet scored: no IoU, no reading, nothing in the ROI.
+    pub(crate) fn unscored(
+        seed: u64,
+        budget: f64,
+        method: Method,
+        task: Task,
+        target: Option<u32>,
+        pixels_read: f64,
+        frames: usize,
+    ) -> Self {
+        Self {
+            seed,
+            budget,
+            method,
+            task,
+            target,
+            iou: None,
+            target_in_roi: 0.0,
+            text_recall: None,
+            char_accuracy: None,
+            text_read: 0,
+            text_total: 0,
+            reads: 0,
+            pixels_read,
+            frames,
+        }
+    }
+}
+
 /// The models of an evaluation: the saliency detector (on the FFoV), the downstream text
 /// reader (when a scene has the text task) and the learned policy's networks (when the spec
 /// lists `learned`).
@@ -434,22 +464,15 @@ pub fn run_scene_budget(
             None
         };
         for (task, target, acquired) in runs {
-            let mut r = RunResult {
-                seed: scene_spec.seed,
+            let mut r = RunResult::unscored(
+                scene_spec.seed,
                 budget,
                 method,
                 task,
-                target: target.map(|t| t.0),
-                iou: None,
-                target_in_roi: 0.0,
-                text_recall: None,
-                char_accuracy: None,
-                text_read: 0,
-                text_total: 0,
-                reads: 0,
-                pixels_read: pixels_read(&acquired, sw, sh),
-                frames: n_frames,
-            };
+                target.map(|t| t.0),
+                pixels_read(&acquired, sw, sh),
+                n_frames,
+            );
             match (task, target) {
                 (Task::Text, _) => match models.reader.as_deref_mut() {
                     Some(reader) => {
@@ -917,18 +940,11 @@ fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize
                 }
             }
             trackers += parts.len() - 1;
-            let last = parts.len() - 1;
-            let mut base = Some(group.tracker);
-            for (i, (_, members)) in parts.into_iter().enumerate() {
-                let mut t = match base.take() {
-                    Some(t) if i < last => {
-                        let copy = t.clone();
-                        base = Some(t);
-                        copy
-                    }
-                    Some(t) => t,
-                    None => continue, // unreachable: the last part takes the tracker
-                };
+            // A copy of the tracker for every part but the last, which takes it.
+            let mut copies: Vec<CorrelationTracker> =
+                (1..parts.len()).map(|_| group.tracker.clone()).collect();
+            copies.push(group.tracker);
+            for ((_, members), mut t) in parts.into_iter().zip(copies) {
                 let lead = &runs[members[0]];
                 let a = &lead.acquired[n];
                 px.fill(ctx, n, a, &region);
@@ -1132,22 +1148,15 @@ camera = "broadcast"
         id: u32,
     ) -> TrackingRun<'a> {
         TrackingRun {
-            result: RunResult {
-                seed: 7,
-                budget: 0.125,
-                method: Method::Fixed,
-                task: Task::Player,
-                target: Some(id),
-                iou: None,
-                target_in_roi: 0.0,
-                text_recall: None,
-                char_accuracy: None,
-                text_read: 0,
-                text_total: 0,
-                reads: 0,
-                pixels_read: 0.0,
-                frames: acquired.len(),
-            },
+            result: RunResult::unscored(
+                7,
+                0.125,
+                Method::Fixed,
+                Task::Player,
+                Some(id),
+                0.0,
+                acquired.len(),
+            ),
             acquired,
             whole,
             id,

@@ -43,7 +43,7 @@ impl<'a> Acquired<'a> {
     }
 
     fn contains(&self, x: f32, y: f32) -> bool {
-        x >= self.region.x1 && x < self.region.x2 && y >= self.region.y1 && y < self.region.y2
+        holds(&self.region, x, y)
     }
 
     /// The constants of [`sample`](Sampler::sample) for this image, computed once per image
@@ -79,9 +79,14 @@ struct Sampler<'a> {
     scale: f32,
 }
 
+/// Whether sensor point `(x, y)` lies in `region` (half-open, as pixels are).
+fn holds(region: &BBox, x: f32, y: f32) -> bool {
+    x >= region.x1 && x < region.x2 && y >= region.y1 && y < region.y2
+}
+
 impl Sampler<'_> {
     fn contains(&self, x: f32, y: f32) -> bool {
-        x >= self.region.x1 && x < self.region.x2 && y >= self.region.y1 && y < self.region.y2
+        holds(&self.region, x, y)
     }
 
     /// Bilinear sample at sensor point `(x, y)`, RGB in `[0, 1]`.
