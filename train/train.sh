@@ -7,6 +7,7 @@
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
 #     (the detector trains in two stages: EPOCHS for stage 1, EPOCHS2 for the fine-tune)
+#   train/train.sh detector-p2     # experiment: a stride-4 level for the ball (runs/ only; not yet committed)
 #   train/train.sh detector-256    # fine-tune the trained detector at 256 for configs/low-latency.toml
 #   train/train.sh detector-pets09 # fine-tune it on PETS09-S2L1 frames 1-400 for the footage evaluation
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
@@ -40,9 +41,11 @@ render_detector_data() {
   "$root/target/release/fovea" dataset detector --out "$1" \
     --train "$2" --val "$3" --seed "$4" --labels "$5" "${@:6}"
 }
-# The trained detect model that detector-256 and detector-obb start from, in $init.
+# The committed saliency detector's weights, in $init: what detector-256, detector-obb,
+# detector-pets09 and detector-p2 start from. `detector` writes them, and they are committed
+# (models/detector/fovea-yolo11n-det.pt), so a fine-tune needs no retraining first.
 need_detect_model() {
-  init="$here/runs/fovea-yolo11n-det-stage2-best.pt"
+  init="$root/models/detector/fovea-yolo11n-det.pt"
   [[ -f "$init" ]] || { echo "train.sh $what: $init missing; run train/train.sh detector first" >&2; exit 2; }
 }
 
@@ -63,6 +66,7 @@ case "$what" in
       --finetune "$here/runs/fovea-yolo11n-det-best.pt" --epochs "${EPOCHS2:-6}" --imgsz 480 \
       --export-hw "288,480;160,256" --batch 16 --runs "$here/runs" --name fovea-yolo11n-det-stage2 \
       --stem fovea-yolo11n-det --out "$models/detector" ${RESUME:+--resume}
+    cp "$here/runs/fovea-yolo11n-det-stage2-best.pt" "$models/detector/fovea-yolo11n-det.pt"
     # The model card's held-out numbers: other scenes (seed 2031), every frame at the default
     # FFoV (0.25 of the sensor's side, budget 1/8), per class.
     heldout="$datadir/detect-heldout-ffov"
@@ -70,8 +74,31 @@ case "$what" in
     "$here/.venv/bin/python" detector/val.py --weights "$here/runs/fovea-yolo11n-det-stage2-best.pt" \
       --data "$heldout/data.yaml" --imgsz 480
     ;;
+  detector-p2)
+    # Experiment (models/detector/README.md, "A stride-4 level for the ball"): the committed
+    # model with a fourth detection level at stride 4 (detector/yolo11n-p2.yaml; every committed
+    # tensor transferred, the new level random), trained on 256x256 crops of the stage-2 data at
+    # the same pixel scale. (a) One epoch of all layers on all crops; (b) layers 0-22 frozen,
+    # AdamW lr 0.003, on the crops that hold the ball and a quarter of the others. Writes to
+    # runs/ only, then validates on the whole held-out FFoV frames.
+    need_detect_model
+    render_detector_data "$datadir/detect2" "${TRAIN_IMAGES:-1600}" "${VAL_IMAGES:-400}" 2026 detect --min-box 12
+    render_detector_data "$datadir/detect-heldout-ffov" 1 400 2031 detect --min-box 12 --extra-scales 0.25
+    crops="$datadir/detect2-crops"
+    cd "$here"
+    "$here/.venv/bin/python" detector/crops.py --data "$datadir/detect2" --out "$crops"
+    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml --init "$init" \
+      --no-warmup --data "$crops/data.yaml" --epochs 1 --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 \
+      --cls-pw 0.5 --runs "$here/runs" --name fovea-yolo11n-det-p2a --out "$here/runs/p2-onnx"
+    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+      --init "$here/runs/fovea-yolo11n-det-p2a-best.pt" --no-warmup --data "$crops/data-ball.yaml" \
+      --epochs "${EPOCHS:-6}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
+      --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2b --out "$here/runs/p2-onnx"
+    "$here/.venv/bin/python" detector/val.py --weights "$here/runs/fovea-yolo11n-det-p2b-best.pt" \
+      --data "$datadir/detect-heldout-ffov/data.yaml" --imgsz 480
+    ;;
   detector-pets09)
-    # The trained detect model (run `detector` first) fine-tuned on frames 1-400 of the
+    # The committed detect model fine-tuned on frames 1-400 of the
     # PETS09-S2L1 footage, its Faster R-CNN detections (tests/data/mot) as people labels, for
     # the evaluation on frames 401-795 (eval/scenes/pets09.toml, scripts/eval-pets09.sh).
     need_detect_model
@@ -86,7 +113,7 @@ case "$what" in
       --runs "$here/runs" --name fovea-yolo11n-det-pets09 --out "$models/detector" ${RESUME:+--resume}
     ;;
   detector-256)
-    # The trained detect model (run `detector` first), fine-tuned whole at a 256 input for the
+    # The committed detect model fine-tuned whole at a 256 input for the
     # low-latency configuration (its 256x160 export runs in about a third of the time).
     need_detect_model
     data="$datadir/detect256"
@@ -97,7 +124,7 @@ case "$what" in
       --runs "$here/runs" --name fovea-yolo11n-det-ft256 --out "$models/detector" ${RESUME:+--resume}
     ;;
   detector-obb)
-    # Text as oriented boxes; initialised from the trained detect model (run `detector` first).
+    # Text as oriented boxes; initialised from the committed detect model.
     need_detect_model
     data="$datadir/obb"
     render_detector_data "$data" "${TRAIN_IMAGES:-200}" "${VAL_IMAGES:-50}" 2027 obb
@@ -127,7 +154,7 @@ case "$what" in
     "$here/.venv/bin/python" probe.py --data "$datadir/policy-tracking" --model "$out/fovea-policy-tracking.onnx"
     ;;
   *)
-    echo "usage: train/train.sh detector|detector-256|detector-obb|detector-pets09|policy" >&2
+    echo "usage: train/train.sh detector|detector-p2|detector-256|detector-obb|detector-pets09|policy" >&2
     exit 2
     ;;
 esac

@@ -72,10 +72,18 @@ def add_p3_output(model, detect_prefix):
     return p3
 
 
-def rewrite(src, dst, detect_prefix="/model.23"):
+def detect_prefix_of(model):
+    """The Detect head's node-name prefix, `/model.N` (N = 23 in yolo11n.yaml, 26 with the P2 level)."""
+    heads = {n.name.split("/dfl/")[0] for n in model.graph.node if "/dfl/" in n.name}
+    if len(heads) != 1:
+        raise SystemExit(f"expected one Detect head (a .../dfl/... node), found {sorted(heads)}")
+    return heads.pop()
+
+
+def rewrite(src, dst, detect_prefix=None):
     model = onnx.load(src)
     n = fix_softmax(model)
-    p3 = add_p3_output(model, detect_prefix)
+    p3 = add_p3_output(model, detect_prefix or detect_prefix_of(model))
     del model.metadata_props[:]
     model = onnx.shape_inference.infer_shapes(model)
     onnx.checker.check_model(model)

@@ -19,6 +19,7 @@ import onnxruntime as ort  # noqa: E402
 import torch  # noqa: E402
 import ultralytics  # noqa: E402
 from ultralytics import YOLO  # noqa: E402
+from ultralytics.nn.tasks import load_checkpoint  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from export import export  # noqa: E402
@@ -37,6 +38,9 @@ def main() -> int:
                     help="nominal batch: gradients are accumulated to it (Ultralytics' default 64); "
                          "equal to --batch steps the optimiser every batch, for small data sets")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--cls-pw", type=float, default=0.0,
+                    help="Ultralytics' class-weight power: each class's classification loss weighted by its inverse "
+                         "training frequency to this power (0 = off; 0.5 for the ball, one per image against 10-20 players)")
     ap.add_argument("--scale-aug", type=float, default=0.25,
                     help="Ultralytics' random rescale gain (its default 0.5 halves an 8-px ball box "
                          "to 4 px, below the smallest learnable size at stride 8)")
@@ -48,6 +52,15 @@ def main() -> int:
     ap.add_argument("--init", help="a .pt whose matching layers initialise the model (e.g. the trained detect model for the OBB variant)")
     ap.add_argument("--finetune", help="a trained .pt of the same task and classes to continue from, whole (head included), "
                                        "e.g. at another --imgsz")
+    ap.add_argument("--freeze", type=int, default=0,
+                    help="freeze the first N layers (23 = every layer of the stock yolo11n.yaml, so that only "
+                         "the P2 arch's new level and the head train)")
+    ap.add_argument("--lr0", type=float, help="AdamW learning rate instead of Ultralytics' automatic choice")
+    ap.add_argument("--arch", help="model yaml instead of Ultralytics' yolo11n.yaml / yolo11n-obb.yaml, e.g. "
+                                   "detector/yolo11n-p2.yaml (a stride-4 level for the ball)")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="no warm-up epochs (as --finetune): for --init from a trained model of the same classes, "
+                         "whose class head the warm-up's bias lr 0.1 would wipe")
     ap.add_argument("--resume", action="store_true",
                     help="continue an interrupted run from RUNS/NAME/weights/last.pt; --epochs becomes its new length")
     args = ap.parse_args()
@@ -56,7 +69,7 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     runs = Path(args.runs).resolve()
     device = "0" if torch.cuda.is_available() else "cpu"
-    yaml = "yolo11n.yaml" if args.task == "detect" else "yolo11n-obb.yaml"
+    yaml = args.arch or ("yolo11n.yaml" if args.task == "detect" else "yolo11n-obb.yaml")
     t0 = time.time()
     if args.resume:
         return_code = resume(runs / args.name / "weights" / "last.pt", args)
@@ -68,11 +81,25 @@ def main() -> int:
     else:
         model = YOLO(yaml, task=args.task)
         if args.init:
-            model.load(args.init)  # copies the layers whose names and shapes match
+            init_from(model, args.init)
         train(model, args, runs, device)
     train_s = time.time() - t0
     finish(args, runs, device, yaml, train_s, out)
     return 0
+
+
+def init_from(model, path):
+    """Copies the tensors of a trained .pt into `model` where name and shape match. The Detect head
+    is matched by its place (the last layer) rather than its index, so a stock yolo11n.yaml
+    checkpoint (head = layer 23) also initialises the P2 arch (head = layer 26)."""
+    src, _ = load_checkpoint(path)
+    s_head, d_head = f"model.{len(src.model) - 1}.", f"model.{len(model.model.model) - 1}."
+    renamed = {(d_head + k[len(s_head):] if k.startswith(s_head) else k): v for k, v in src.float().state_dict().items()}
+    dst = model.model.state_dict()
+    match = {k: v for k, v in renamed.items() if k in dst and dst[k].shape == v.shape}
+    model.model.load_state_dict(match, strict=False)
+    print(f"--init {path}: {len(match)}/{len(dst)} tensors transferred", flush=True)
+    model.load(model.model)  # marks the model as initialised, so that train() keeps these weights
 
 
 def resume(last, args):
@@ -115,6 +142,9 @@ def train(model, args, runs, device):
         # would discard --init and --finetune.
         pretrained=bool(args.init or args.finetune),
         scale=args.scale_aug,
+        cls_pw=args.cls_pw,
+        **({"freeze": args.freeze} if args.freeze else {}),
+        **({"optimizer": "AdamW", "lr0": args.lr0} if args.lr0 else {}),
         plots=False,
         project=str(runs),
         name=args.name,
@@ -122,7 +152,7 @@ def train(model, args, runs, device):
         verbose=True,
         # Ultralytics' warm-up starts the biases at lr 0.1: from scratch that is harmless, on a
         # trained model (fine-tuning) it wipes the class head in the first iterations.
-        **({"warmup_epochs": 0.0} if args.finetune else {}),
+        **({"warmup_epochs": 0.0} if args.finetune or args.no_warmup else {}),
     )
 
 
@@ -166,6 +196,9 @@ def finish(args, runs, device, yaml, train_s, out):
         "imgsz_train": args.imgsz,
         "batch": args.batch,
         "nominal_batch": args.nbs,
+        "class_weight_power": args.cls_pw,
+        "frozen_layers": args.freeze,
+        "lr0": args.lr0 or "automatic",
         "device": device if device == "cpu" else torch.cuda.get_device_name(0),
         "training_seconds": round(train_s),
         "validation": summary,
