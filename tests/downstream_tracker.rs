@@ -96,10 +96,12 @@ fn mean_iou(boxes: &[Option<BBox>], truth: &[Option<BBox>]) -> f64 {
     if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
-/// Our tracker on the frames of `r` (each the whole sensor at the frames' scale).
-fn ours(r: &Rendered, start: BBox) -> Vec<Option<BBox>> {
-    let mut t = CorrelationTracker::new(SotConfig::default());
-    let mut out = Vec::new();
+/// Our tracker on the frames of `r` (each the whole sensor at the frames' scale), one tracker
+/// per start box, all fed each frame as it is decoded (a frame is decoded once).
+fn ours(r: &Rendered, starts: &[BBox]) -> Vec<Vec<Option<BBox>>> {
+    let mut trackers: Vec<CorrelationTracker> =
+        starts.iter().map(|_| CorrelationTracker::new(SotConfig::default())).collect();
+    let mut out = vec![Vec::new(); starts.len()];
     for k in 0..FRAMES {
         let (w, h, ch, px) = read_png(&r.dir.join(format!("{k:06}.png")));
         assert_eq!(ch, 3);
@@ -111,17 +113,21 @@ fn ours(r: &Rendered, start: BBox) -> Vec<Option<BBox>> {
             format: FrameFormat::Rgb24,
         };
         let src = [Acquired { view, region: BBox::new(0.0, 0.0, SENSOR.0, SENSOR.1) }];
-        if k == 0 {
-            t.init(&src, start);
-            out.push(Some(start));
-        } else {
-            out.push(Some(t.update(&src).bbox));
+        for ((t, start), boxes) in trackers.iter_mut().zip(starts).zip(&mut out) {
+            if k == 0 {
+                t.init(&src, *start);
+                boxes.push(Some(*start));
+            } else {
+                boxes.push(Some(t.update(&src).bbox));
+            }
         }
     }
     out
 }
 
-fn opencv(r: &Rendered, targets: &[(&str, u64, BBox)]) -> Value {
+/// Starts OpenCV's trackers on the frames of `r` (a Python process, which runs while our side
+/// renders and tracks on the other core); [`opencv_result`] collects its output.
+fn opencv(r: &Rendered, targets: &[(&str, u64, BBox)]) -> std::process::Child {
     let spec: Vec<Value> = targets
         .iter()
         .map(|(_, id, b)| serde_json::json!({"id": id, "box": [b.x1, b.y1, b.width(), b.height()]}))
@@ -129,7 +135,18 @@ fn opencv(r: &Rendered, targets: &[(&str, u64, BBox)]) -> Value {
     let path = r.dir.join("targets.json");
     std::fs::write(&path, serde_json::to_string(&spec).unwrap()).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/opencv_sot.py");
-    let out = Command::new(python_tools()).arg(&script).arg(&r.dir).arg(&path).output().unwrap();
+    Command::new(python_tools())
+        .arg(&script)
+        .arg(&r.dir)
+        .arg(&path)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn opencv_result(child: std::process::Child) -> Value {
+    let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "opencv_sot.py: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
 }
@@ -159,18 +176,22 @@ fn ours_is_as_good_as_opencv_at_full_resolution_and_worse_at_lower_resolution() 
         let full = render(root.path(), seed, 1.0);
         let tg = targets(&full.truth, seed);
         let cv = opencv(&full, &tg);
-        version = cv["opencv"].as_str().unwrap_or("?").to_string();
         let half = render(root.path(), seed, 0.5);
         let quarter = render(root.path(), seed, 0.25);
-        for (class, id, start) in &tg {
+        let starts: Vec<BBox> = tg.iter().map(|(_, _, b)| *b).collect();
+        let (at_full, at_half, at_quarter) =
+            (ours(&full, &starts), ours(&half, &starts), ours(&quarter, &starts));
+        let cv = opencv_result(cv);
+        version = cv["opencv"].as_str().unwrap_or("?").to_string();
+        for (i, (class, id, _)) in tg.iter().enumerate() {
             let truth = track_of(&full.truth, *id);
             let row = per_class.entry(class).or_default();
             let scores = [
-                mean_iou(&ours(&full, *start), &truth),
+                mean_iou(&at_full[i], &truth),
                 mean_iou(&opencv_boxes(&cv, "csrt", *id), &truth),
                 mean_iou(&opencv_boxes(&cv, "kcf", *id), &truth),
-                mean_iou(&ours(&half, *start), &truth),
-                mean_iou(&ours(&quarter, *start), &truth),
+                mean_iou(&at_half[i], &truth),
+                mean_iou(&at_quarter[i], &truth),
             ];
             eprintln!(
                 "seed {seed} {class} {id}: ours {:.3}, CSRT {:.3}, KCF {:.3}; ours at 0.5x {:.3}, 0.25x {:.3}",
