@@ -11,7 +11,7 @@ use fovea_drivers::usb::{DeviceSettings, Fault, MockUsbDevice, UsbSensor, UsbSen
 use fovea_scene::PixelRect;
 use fovea_shm::wire::frame_flags;
 use fovea_shm::{CameraName, Shm, Topic};
-use fovea_system_tests::{Domain, default_scene, render_rgb};
+use fovea_system_tests::{Domain, default_scene, render_rgb, subscribe};
 
 #[test]
 fn unplug_replug_and_damaged_transfers_never_reach_clients() {
@@ -35,17 +35,9 @@ fn unplug_replug_and_damaged_transfers_never_reach_clients() {
     let shm = Shm::new("reconnect_client", &domain.shm_config()).unwrap();
     let camera = CameraName::new("mock0").unwrap();
     let start = Instant::now();
-    let ffov = loop {
-        match shm.frame_subscriber(&camera, Topic::Ffov) {
-            Ok(s) => break s,
-            Err(_) if start.elapsed() < Duration::from_secs(20) => {
-                std::thread::sleep(Duration::from_millis(20))
-            }
-            Err(e) => panic!("{e}"),
-        }
-    };
-    let roi = shm.frame_subscriber(&camera, Topic::Roi).unwrap();
-    let stats = shm.stats_subscriber(&camera).unwrap();
+    let ffov = subscribe("ffov", start, || shm.frame_subscriber(&camera, Topic::Ffov));
+    let roi = subscribe("roi", start, || shm.frame_subscriber(&camera, Topic::Roi));
+    let stats = subscribe("stats", start, || shm.stats_subscriber(&camera));
     let scene = default_scene();
     let mut seen = Vec::new();
     // Every frame that arrives must be intact: the pixels are exactly the renderer's.

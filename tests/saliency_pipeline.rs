@@ -9,8 +9,8 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use fovea_shm::{CameraName, DetectionsMsg, RoiPlan, Shm, ShmError, Stats, Topic, TracksMsg};
-use fovea_system_tests::{Daemon, Domain, default_scene};
+use fovea_shm::{CameraName, DetectionsMsg, RoiPlan, Shm, Stats, Topic, TracksMsg};
+use fovea_system_tests::{Daemon, Domain, default_scene, subscribe};
 
 /// The training labels' smallest box side, 12 FFoV pixels, in sensor pixels (the mock's
 /// 1920-wide sensor read into the default 480-wide FFoV).
@@ -33,18 +33,6 @@ fn shipped_config(domain: &Domain) -> std::path::PathBuf {
         .replace("[services]\nmax-subscribers = 8\n", "")
         .replace("print = true", "print = false");
     domain.daemon_config(&body)
-}
-
-fn subscribe<T>(what: &str, start: Instant, mut open: impl FnMut() -> Result<T, ShmError>) -> T {
-    loop {
-        match open() {
-            Ok(s) => return s,
-            Err(ShmError::NotFound { .. }) if start.elapsed() < Duration::from_secs(30) => {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            Err(e) => panic!("{what}: {e}"),
-        }
-    }
 }
 
 fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {

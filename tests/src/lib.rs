@@ -8,6 +8,27 @@ use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// Opens a service of a daemon that may still be creating its services (the daemon opens
+/// them one after another, so one being found does not mean the next one exists yet): retries
+/// `open` while it answers `NotFound`, for up to 30 s from `start`, and panics naming `what`.
+pub fn subscribe<T>(
+    what: &str,
+    start: Instant,
+    mut open: impl FnMut() -> Result<T, fovea_shm::ShmError>,
+) -> T {
+    loop {
+        match open() {
+            Ok(s) => return s,
+            Err(fovea_shm::ShmError::NotFound { .. })
+                if start.elapsed() < Duration::from_secs(30) =>
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => panic!("{what}: {e}"),
+        }
+    }
+}
+
 /// A binary of this workspace, built next to the test executable
 /// (`target/<profile>/<name>`). The README's test command builds them first.
 pub fn bin(name: &str) -> PathBuf {
