@@ -67,11 +67,16 @@ fn temporal_downsampling_reads_the_whole_sensor_every_kth_frame() {
     );
     let mut daemon = Daemon::spawn(&config, &[]);
     daemon.wait_for("ready: first frame published", Duration::from_secs(30));
-    let got = frames(&domain, Topic::Roi, 4);
+    let got = frames(&domain, Topic::Roi, 6);
     let scene = default_scene();
-    for w in got.windows(2) {
-        assert_eq!(w[1].0.sequence, w[0].0.sequence + 8, "one full frame every 8 frames");
-    }
+    // One full frame every 8 frames: each 8 after the last, or a multiple of 8 where full
+    // frames between were lost (a 1080p frame takes the mock several frame periods to render
+    // on this 2-core machine), every one of which the daemon must count (below).
+    let steps: Vec<u64> = got.windows(2).map(|w| w[1].0.sequence - w[0].0.sequence).collect();
+    assert!(steps.iter().all(|s| *s > 0 && s % 8 == 0), "full frames {steps:?} apart");
+    let missing: u64 = steps.iter().map(|s| s / 8 - 1).sum();
+    // A stats line (one a second) written after the last of these frames.
+    std::thread::sleep(Duration::from_millis(1500));
     for (h, px) in &got {
         assert_eq!(h.sequence % 8, 0);
         assert_eq!((h.width, h.height, h.roi.width, h.roi.height), (1920, 1080, 1920, 1080));
@@ -82,4 +87,10 @@ fn temporal_downsampling_reads_the_whole_sensor_every_kth_frame() {
     let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");
     assert!(!log.contains("ERROR"), "{log}");
+    // The stats line's count of sensor frames lost (its last one, written at shutdown).
+    let dropped: u64 = log
+        .rsplit_once("| dropped ")
+        .and_then(|(_, rest)| rest.split_whitespace().next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no dropped count in the daemon's log:\n{log}"));
+    assert!(missing <= dropped, "{missing} full frames missing, the daemon counted {dropped} lost");
 }

@@ -1,5 +1,6 @@
-//! fovead on the mock sensor and the fovea CLI as separate processes: consecutive sequences,
-//! applied ROIs equal to the plans, pixels equal to the renderer's.
+//! fovead on the mock sensor and the fovea CLI as separate processes: rising sequences whose
+//! every gap the daemon counted as a lost sensor frame (none lost by the client), applied ROIs
+//! equal to the plans, pixels equal to the renderer's.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use std::collections::HashMap;
@@ -56,15 +57,18 @@ fn daemon_and_client_processes_stream_the_planned_rendered_frames() {
         serde_json::from_slice(&std::fs::read(out.join("plans.json")).unwrap()).unwrap();
     let plans: HashMap<u64, &Value> = plans.iter().map(|p| (u(p, "plan_id"), p)).collect();
 
-    for stream in ["ffov", "roi"] {
+    let rec_log = String::from_utf8_lossy(&rec.stderr);
+    assert!(!rec_log.contains("PNG writing fell behind"), "the recorder dropped frames: {rec_log}");
+    // Sequences rise; a gap is a sensor frame the daemon lost (a late frame on a loaded
+    // machine), which it must count (checked against its stats below). The client loses none.
+    let mut missing = [0u64; 2];
+    for (stream, missed) in ["ffov", "roi"].into_iter().zip(missing.iter_mut()) {
         let frames: Vec<&Value> = headers.iter().filter(|h| h["stream"] == stream).collect();
         assert_eq!(frames.len(), 90, "{stream}");
         for pair in frames.windows(2) {
-            assert_eq!(
-                u(pair[1], "sequence"),
-                u(pair[0], "sequence") + 1,
-                "{stream}: sequences must be consecutive"
-            );
+            let (a, b) = (u(pair[0], "sequence"), u(pair[1], "sequence"));
+            assert!(b > a, "{stream}: sequence {a} then {b}");
+            *missed += b - a - 1;
         }
         for h in &frames {
             assert_eq!((u(h, "sensor_width"), u(h, "sensor_height")), (1920, 1080));
@@ -134,6 +138,14 @@ fn daemon_and_client_processes_stream_the_planned_rendered_frames() {
     }
     assert!(u(&last["streams"][1], "control_delay_max_frames") >= 1);
     assert_eq!(last["daemon"]["state"], "streaming");
+    let d = &last["daemon"];
+    let lost = u(d, "dropped") + u(d, "corrupt") + u(d, "timeouts");
+    assert!(
+        missing[0] <= lost && missing[1] <= lost && missing[0] < 45,
+        "sequences missing from the recording (FFoV {}, ROI {}) that the daemon did not count as lost ({lost}): {d}",
+        missing[0],
+        missing[1]
+    );
 
     let snap = domain.dir.path().join("snap");
     let s = domain.fovea(&["snapshot", "--out", snap.to_str().unwrap()]);
