@@ -1,5 +1,5 @@
 #!/bin/bash
-# build-initramfs.sh: build a gzip'd initramfs (newc cpio) that boots Debian's
+# build-initramfs.sh: build an uncompressed initramfs (newc cpio) that boots Debian's
 # stock kernel (fetched by setup.sh) into a busybox userland with emulated
 # hardware loaded -- vivid (V4L2 capture at /dev/video0) and dummy_hcd +
 # configfs + FunctionFS (usb_f_fs, libcomposite) -- runs one scenario script
@@ -9,7 +9,7 @@
 # and powers the VM off. Boot it with run-qemu.sh.
 #
 # Usage:
-#   build-initramfs.sh --out FILE.cpio.gz --scenario GUEST_SCRIPT
+#   build-initramfs.sh --out FILE.cpio --scenario GUEST_SCRIPT
 #                      [--bin HOST_PATH[:GUEST_PATH]]...  (default GUEST_PATH /usr/bin/NAME;
 #                                                          ldd libraries + loader copied too)
 #                      [--file HOST_PATH:GUEST_PATH]...    (file or directory, copied as is)
@@ -58,7 +58,7 @@ while [ "$#" -gt 0 ]; do
         *) echo "build-initramfs.sh: error: unknown argument: $1" >&2; usage ;;
     esac
 done
-[ -n "$out" ] || die "--out FILE.cpio.gz is required"
+[ -n "$out" ] || die "--out FILE.cpio is required"
 [ -n "$scenario" ] || die "--scenario GUEST_SCRIPT is required"
 [ -f "$scenario" ] || die "scenario script not found: $scenario"
 case "$scenario_timeout" in ''|*[!0-9]*) die "--scenario-timeout must be a whole number of seconds" ;; esac
@@ -271,7 +271,9 @@ chmod 755 "$stage/init"
 # --- pack ---------------------------------------------------------------------
 mkdir -p "$(dirname "$out")"
 tmp_out="$out.tmp.$$"
-(cd "$stage" && find . -mindepth 1 | LC_ALL=C sort | cpio --quiet -o -H newc -R 0:0) | gzip -6 > "$tmp_out" \
+# Uncompressed: the kernel takes a plain cpio, and inflating ~130 MB costs seconds on the host
+# and more in a TCG guest, while the image only travels from a file into the guest's memory.
+(cd "$stage" && find . -mindepth 1 | LC_ALL=C sort | cpio --quiet -o -H newc -R 0:0) > "$tmp_out" \
     || { rm -f "$tmp_out"; die "packing the cpio archive failed"; }
 mv "$tmp_out" "$out"
 log "wrote $out ($(du -h "$out" | cut -f1))"

@@ -57,7 +57,7 @@ status=0
 for s in "${scenarios[@]}"; do
     script=$here/scenario-$s.sh
     [ -f "$script" ] || { echo "run.sh: error: $script missing" >&2; exit 3; }
-    initrd=$cache_dir/$s.cpio.gz
+    initrd=$cache_dir/$s.cpio
     # A hot-unplug boot takes 27-40 s; if its guest hangs at the UDC unbind (the FunctionFS
     # deadlock fixed in fovea-gadget, tests/emulated/README.md) nothing more comes, so it is
     # given up sooner than the others.

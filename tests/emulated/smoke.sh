@@ -13,7 +13,7 @@ cache_dir=${1:-"$repo_root/target/emulated"}
 command -v gcc >/dev/null 2>&1 || { echo "smoke.sh: error: gcc not found" >&2; exit 3; }
 mkdir -p "$cache_dir/bin"
 gcc -O2 -Wall -Wextra -o "$cache_dir/bin/v4l2-probe" "$here/v4l2-probe.c"
-"$here/build-initramfs.sh" --cache "$cache_dir" --out "$cache_dir/smoke.cpio.gz" \
+"$here/build-initramfs.sh" --cache "$cache_dir" --out "$cache_dir/smoke.cpio" \
     --scenario "$here/smoke-scenario.sh" --bin "$cache_dir/bin/v4l2-probe"
-exec "$here/run-qemu.sh" --cache "$cache_dir" --initrd "$cache_dir/smoke.cpio.gz" --timeout 180 \
+exec "$here/run-qemu.sh" --cache "$cache_dir" --initrd "$cache_dir/smoke.cpio" --timeout 180 \
     --log "$cache_dir/logs/smoke.log"
