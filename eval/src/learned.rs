@@ -3,15 +3,17 @@
 //! conditioning token, and the supervision targets of the policy's training data.
 //!
 //! The daemon's policy thread feeds the same [`TokenBuilder`] with the same functions
-//! ([`roi_align`], [`crop_resized`], [`objects_in_window`]), so tokens built here and there
-//! mean the same thing.
+//! ([`roi_align`], [`objects_in_window`], and
+//! [`crop_resized`](fovea_perception::learned::crop_resized), here as [`crop_resized_part`],
+//! which gives the same values from only the pixels a crop reads), so tokens built here and
+//! there mean the same thing.
 
 use std::collections::HashSet;
 
 use fovea_perception::detector::{FeatureMap, FrameFormat, FrameView, Letterbox};
 use fovea_perception::learned::{
-    LearnedPolicy, RoiEncoder, TokenBuilder, crop_resized, objects_in_window, roi_align,
-    roi_align_len,
+    LearnedPolicy, RoiEncoder, TokenBuilder, crop_footprint, crop_resized_part, objects_in_window,
+    roi_align, roi_align_len,
 };
 use fovea_perception::policy::{PlanGeometry, Window};
 use fovea_perception::{BBox, Detection, Track};
@@ -143,24 +145,25 @@ pub fn observe(
     if inside.is_empty() {
         return Ok(());
     }
-    render(
-        scene,
-        seq,
-        PixelRect::new(window.x, window.y, window.width, window.height),
-        window.width,
-        window.height,
-        roi_buf,
-    );
-    let view = FrameView {
-        data: roi_buf,
-        width: window.width,
-        height: window.height,
-        stride: window.width as usize * 3,
-        format: FrameFormat::Rgb24,
-    };
+    // Only the pixels each crop reads are rendered (the renderer gives a full-resolution
+    // window's pixels whatever window they are rendered in, so the crops are the same bit
+    // for bit as crops of the whole ROI, at a fraction of the cost).
     let size = encoder.size();
+    let full = (window.width as usize, window.height as usize);
     for (id, rect) in inside {
-        let f = encoder.run(|input| crop_resized(&view, &rect, size, input))?;
+        let (x0, y0, x1, y1) = crop_footprint(&rect, size, full.0, full.1);
+        let (w, h) = ((x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32);
+        let part = PixelRect::new(window.x + x0 as u32, window.y + y0 as u32, w, h);
+        render(scene, seq, part, w, h, roi_buf);
+        let view = FrameView {
+            data: roi_buf,
+            width: w,
+            height: h,
+            stride: w as usize * 3,
+            format: FrameFormat::Rgb24,
+        };
+        let f =
+            encoder.run(|input| crop_resized_part(&view, (x0, y0), full, &rect, size, input))?;
         builder.observe_roi(seq, id, f);
     }
     Ok(())

@@ -89,7 +89,9 @@ impl Sampler<'_> {
         holds(&self.region, x, y)
     }
 
-    /// Bilinear sample at sensor point `(x, y)`, RGB in `[0, 1]`.
+    /// Bilinear sample at sensor point `(x, y)`, RGB in `[0, 1]` (the reference that
+    /// [`sample_grid`] is tested against).
+    #[cfg(test)]
     fn sample(&self, x: f32, y: f32) -> [f32; 3] {
         let v = &self.view;
         let u = ((x - self.region.x1) * self.sx - 0.5).clamp(0.0, self.u_max);
@@ -99,31 +101,11 @@ impl Sampler<'_> {
         let (iu, iw) = (u as usize, w as usize);
         let (tu, tw) = (u - iu as f32, w - iw as f32);
         let (iu1, iw1) = ((iu + 1).min(self.last_col), (iw + 1).min(self.last_row));
-        let (r0, r1) = (iw * v.stride, iw1 * v.stride);
-        let bytes = v.data;
-        let (a, b, c, d) = match v.format {
-            FrameFormat::Rgb24 => {
-                let px = |o: usize| {
-                    [f32::from(bytes[o]), f32::from(bytes[o + 1]), f32::from(bytes[o + 2])]
-                };
-                let (c0, c1) = (3 * iu, 3 * iu1);
-                (px(r0 + c0), px(r0 + c1), px(r1 + c0), px(r1 + c1))
-            }
-            FrameFormat::Grey8 => {
-                let px = |o: usize| {
-                    let g = f32::from(bytes[o]);
-                    [g, g, g]
-                };
-                (px(r0 + iu), px(r0 + iu1), px(r1 + iu), px(r1 + iu1))
-            }
-        };
-        let mut out = [0.0; 3];
-        for k in 0..3 {
-            let top = a[k] + (b[k] - a[k]) * tu;
-            let bot = c[k] + (d[k] - c[k]) * tu;
-            out[k] = (top + (bot - top) * tw) * (1.0 / 255.0);
-        }
-        out
+        let bpp = v.format.bytes_per_pixel();
+        self.sample_at(
+            Tap { near: iw * v.stride, far: iw1 * v.stride, t: tw },
+            Tap { near: bpp * iu, far: bpp * iu1, t: tu },
+        )
     }
 }
 
@@ -473,12 +455,7 @@ impl CorrelationTracker {
         let x0 = centre.0 - 0.5 * tw as f32 * z;
         let y0 = centre.1 - 0.5 * th as f32 * z;
         let samplers: Vec<Sampler<'_>> = sources.iter().map(Acquired::sampler).collect();
-        for ty in 0..th {
-            for tx in 0..tw {
-                let (sx, sy) = (x0 + (tx as f32 + 0.5) * z, y0 + (ty as f32 + 0.5) * z);
-                self.patch[ty * tw + tx] = sample_footprint(&samplers, sx, sy, z);
-            }
-        }
+        sample_grid(&samplers, (x0, y0), z, (tw, th), &mut self.patch);
         // Per-cell HOG (gradient orientation histogram of the grey image), grey mean and colour.
         let n = gh * gw;
         self.feat.clear();
@@ -657,7 +634,9 @@ fn primary(sources: &[Acquired<'_>], p: (f32, f32)) -> Option<usize> {
 }
 
 /// The colour at sensor point `(x, y)` averaged over a footprint `z` sensor pixels wide, from
-/// the first image that holds the point (black outside every image).
+/// the first image that holds the point (black outside every image): the reference that
+/// [`sample_grid`] is tested against.
+#[cfg(test)]
 fn sample_footprint(sources: &[Sampler<'_>], x: f32, y: f32, z: f32) -> [f32; 3] {
     let Some(s) = sources.iter().find(|s| s.contains(x, y)) else { return [0.0; 3] };
     // Taps per axis: enough to cover the footprint at the image's own pixel size.
@@ -681,9 +660,161 @@ fn sample_footprint(sources: &[Sampler<'_>], x: f32, y: f32, z: f32) -> [f32; 3]
     [acc[0] / n, acc[1] / n, acc[2] / n]
 }
 
+/// One tap's place along an axis of one image: the byte offsets of the two neighbouring
+/// pixels (columns: `bpp ×` index; rows: `stride ×` index) and the weight of the second.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    near: usize,
+    far: usize,
+    t: f32,
+}
+
+/// [`sample_footprint`] at every point of a `tw × th` grid of footprints `z` wide whose first
+/// centre is `origin + z / 2`, into `out` (row-major). The same values bit for bit: every tap
+/// coordinate is the same expression, but the column and row halves of the bilinear lookups,
+/// which depend on one axis each, are computed once per grid column and row instead of once
+/// per tap (the sampling was the tracker's largest cost).
+fn sample_grid(
+    sources: &[Sampler<'_>],
+    origin: (f32, f32),
+    z: f32,
+    (tw, th): (usize, usize),
+    out: &mut [[f32; 3]],
+) {
+    let (x0, y0) = origin;
+    let cx = |tx: usize| x0 + (tx as f32 + 0.5) * z;
+    let cy = |ty: usize| y0 + (ty as f32 + 0.5) * z;
+    // Per image: taps per axis, then the column taps (tw × taps) and row taps (th × taps).
+    let tables: Vec<(usize, Vec<Tap>, Vec<Tap>)> = sources
+        .iter()
+        .map(|s| {
+            let taps = ((z * s.scale).ceil() as usize).clamp(1, 4);
+            let step = z / taps as f32;
+            // The tap coordinates exactly as `sample_footprint` computes them.
+            let at = |c: f32, i: usize| {
+                if taps == 1 { c } else { c - 0.5 * z + (i as f32 + 0.5) * step }
+            };
+            let bpp = s.view.format.bytes_per_pixel();
+            let col = |x: f32| {
+                let u = ((x - s.region.x1) * s.sx - 0.5).clamp(0.0, s.u_max);
+                let iu = u as usize;
+                Tap { near: bpp * iu, far: bpp * (iu + 1).min(s.last_col), t: u - iu as f32 }
+            };
+            let row = |y: f32| {
+                let w = ((y - s.region.y1) * s.sy - 0.5).clamp(0.0, s.w_max);
+                let iw = w as usize;
+                let stride = s.view.stride;
+                Tap { near: stride * iw, far: stride * (iw + 1).min(s.last_row), t: w - iw as f32 }
+            };
+            let cols = (0..tw).flat_map(|tx| (0..taps).map(move |i| col(at(cx(tx), i)))).collect();
+            let rows = (0..th).flat_map(|ty| (0..taps).map(move |j| row(at(cy(ty), j)))).collect();
+            (taps, cols, rows)
+        })
+        .collect();
+    for ty in 0..th {
+        let y = cy(ty);
+        for tx in 0..tw {
+            let x = cx(tx);
+            let Some(k) = sources.iter().position(|s| s.contains(x, y)) else {
+                out[ty * tw + tx] = [0.0; 3];
+                continue;
+            };
+            let (s, (taps, cols, rows)) = (&sources[k], &tables[k]);
+            let taps = *taps;
+            let (cols, rows) = (&cols[tx * taps..][..taps], &rows[ty * taps..][..taps]);
+            if taps == 1 {
+                out[ty * tw + tx] = s.sample_at(rows[0], cols[0]);
+                continue;
+            }
+            let mut acc = [0.0; 3];
+            for &r in rows {
+                for &c in cols {
+                    let v = s.sample_at(r, c);
+                    for k in 0..3 {
+                        acc[k] += v[k];
+                    }
+                }
+            }
+            let n = (taps * taps) as f32;
+            out[ty * tw + tx] = [acc[0] / n, acc[1] / n, acc[2] / n];
+        }
+    }
+}
+
+impl Sampler<'_> {
+    /// A bilinear sample from its row and column halves (the pixel fetch and interpolation of
+    /// every sample, `sample` included).
+    #[inline]
+    fn sample_at(&self, row: Tap, col: Tap) -> [f32; 3] {
+        let bytes = self.view.data;
+        let (r0, r1, c0, c1) = (row.near, row.far, col.near, col.far);
+        let (a, b, c, d) = match self.view.format {
+            FrameFormat::Rgb24 => {
+                let px = |o: usize| {
+                    [f32::from(bytes[o]), f32::from(bytes[o + 1]), f32::from(bytes[o + 2])]
+                };
+                (px(r0 + c0), px(r0 + c1), px(r1 + c0), px(r1 + c1))
+            }
+            FrameFormat::Grey8 => {
+                let px = |o: usize| {
+                    let g = f32::from(bytes[o]);
+                    [g, g, g]
+                };
+                (px(r0 + c0), px(r0 + c1), px(r1 + c0), px(r1 + c1))
+            }
+        };
+        let (tu, tw) = (col.t, row.t);
+        let mut out = [0.0; 3];
+        for k in 0..3 {
+            let top = a[k] + (b[k] - a[k]) * tu;
+            let bot = c[k] + (d[k] - c[k]) * tu;
+            out[k] = (top + (bot - top) * tw) * (1.0 / 255.0);
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_grid_sampler_gives_sample_footprint_bit_for_bit() {
+        // A sharp ROI inside a coarse whole field, both textured, in RGB and grey.
+        let (fw, fh) = (96usize, 54usize);
+        let field: Vec<u8> = (0..fw * fh * 3).map(|i| (i * 131 % 253) as u8).collect();
+        let (rw, rh) = (120usize, 90usize);
+        let roi: Vec<u8> = (0..rw * rh * 3).map(|i| (i * 71 % 241) as u8).collect();
+        let grey: Vec<u8> = (0..rw * rh).map(|i| (i * 29 % 239) as u8).collect();
+        fn img(data: &[u8], w: usize, h: usize, format: FrameFormat, region: BBox) -> Acquired<'_> {
+            let (width, height, stride) = (w as u32, h as u32, w * format.bytes_per_pixel());
+            Acquired { view: FrameView { data, width, height, stride, format }, region }
+        }
+        let whole = img(&field, fw, fh, FrameFormat::Rgb24, BBox::new(0.0, 0.0, 384.0, 216.0));
+        for sharp in [
+            img(&roi, rw, rh, FrameFormat::Rgb24, BBox::new(100.0, 60.0, 220.0, 150.0)),
+            img(&grey, rw, rh, FrameFormat::Grey8, BBox::new(150.5, 20.25, 270.5, 110.25)),
+        ] {
+            let samplers = [sharp.sampler(), whole.sampler()];
+            for (origin, z, size) in [
+                ((80.3, 40.7), 1.0f32, (48usize, 40usize)),
+                ((95.0, 55.0), 2.7, (40, 36)),
+                ((-20.0, -10.0), 9.5, (44, 30)),
+                ((140.2, 30.1), 0.37, (64, 64)),
+            ] {
+                let mut got = vec![[9.0f32; 3]; size.0 * size.1];
+                sample_grid(&samplers, origin, z, size, &mut got);
+                for ty in 0..size.1 {
+                    for tx in 0..size.0 {
+                        let x = origin.0 + (tx as f32 + 0.5) * z;
+                        let y = origin.1 + (ty as f32 + 0.5) * z;
+                        let want = sample_footprint(&samplers, x, y, z);
+                        assert_eq!(got[ty * size.0 + tx], want, "z {z} at ({tx}, {ty})");
+                    }
+                }
+            }
+        }
+    }
 
     /// A textured background with a bright square target at `(cx, cy)`.
     fn frame(w: usize, h: usize, cx: f32, cy: f32, side: f32) -> Vec<u8> {

@@ -69,37 +69,90 @@ pub fn roi_align(map: &FeatureMap<'_>, bbox: &BBox, out: &mut [f32]) {
     }
 }
 
+/// Sample position `o` of `size` along one axis of a crop starting at `start` with `scale`
+/// input pixels per output pixel, in an input `len` pixels long.
+#[inline]
+fn crop_coord(start: f32, o: usize, scale: f32, len: usize) -> f32 {
+    (start + (o as f32 + 0.5) * scale - 0.5).clamp(0.0, (len - 1) as f32)
+}
+
+fn crop_scales(rect: &BBox, size: usize) -> (f32, f32) {
+    (rect.width().max(1e-3) / size as f32, rect.height().max(1e-3) / size as f32)
+}
+
+/// The pixels [`crop_resized`] reads of a `width`×`height` frame: columns `x0..=x1` and rows
+/// `y0..=y1`, returned as `(x0, y0, x1, y1)`. Rendering only these and cropping them with
+/// [`crop_resized_part`] gives the same values as cropping the whole frame.
+pub fn crop_footprint(
+    rect: &BBox,
+    size: usize,
+    width: usize,
+    height: usize,
+) -> (usize, usize, usize, usize) {
+    let (sx, sy) = crop_scales(rect, size);
+    // The sample positions grow with the output index, so the first and last bound them.
+    let last = size.max(1) - 1;
+    let x0 = crop_coord(rect.x1, 0, sx, width) as usize;
+    let y0 = crop_coord(rect.y1, 0, sy, height) as usize;
+    let x1 = (crop_coord(rect.x1, last, sx, width) as usize + 1).min(width - 1);
+    let y1 = (crop_coord(rect.y1, last, sy, height) as usize + 1).min(height - 1);
+    (x0, y0, x1, y1)
+}
+
 /// Crops `rect` (pixels of `frame`) and resizes it bilinearly to `size × size`, written to
 /// `out` as planar RGB (`3 × size × size`, values 0–255) — the ROI encoder's input. Grey
 /// frames are replicated to three planes. Parts of `rect` outside the frame repeat the edge.
 pub fn crop_resized(frame: &FrameView<'_>, rect: &BBox, size: usize, out: &mut [f32]) {
-    let (fw, fh) = (frame.width as usize, frame.height as usize);
-    let bpp = frame.format.bytes_per_pixel();
+    let full = (frame.width as usize, frame.height as usize);
+    crop_resized_part(frame, (0, 0), full, rect, size, out);
+}
+
+/// [`crop_resized`] of a frame `full` pixels in size of which `part` holds only the pixels
+/// from `origin` on (at least [`crop_footprint`]'s): the same values, bit for bit. Outputs
+/// zeros when `part` does not hold the footprint.
+pub fn crop_resized_part(
+    part: &FrameView<'_>,
+    origin: (usize, usize),
+    full: (usize, usize),
+    rect: &BBox,
+    size: usize,
+    out: &mut [f32],
+) {
+    let (fw, fh) = full;
+    let (pw, ph) = (part.width as usize, part.height as usize);
+    let bpp = part.format.bytes_per_pixel();
     let plane = size * size;
     out[..3 * plane].fill(0.0);
-    if fw == 0 || fh == 0 || frame.data.len() < (fh - 1) * frame.stride + fw * bpp {
+    if fw == 0 || fh == 0 || pw == 0 || ph == 0 || size == 0 {
         return;
     }
-    let sx = rect.width().max(1e-3) / size as f32;
-    let sy = rect.height().max(1e-3) / size as f32;
+    if part.data.len() < (ph - 1) * part.stride + pw * bpp {
+        return;
+    }
+    let (x0, y0, x1, y1) = crop_footprint(rect, size, fw, fh);
+    let (ox, oy) = origin;
+    if x0 < ox || y0 < oy || x1 >= ox + pw || y1 >= oy + ph {
+        return;
+    }
+    let (sx, sy) = crop_scales(rect, size);
     let px = |x: usize, y: usize, c: usize| -> f32 {
-        let o = y * frame.stride + x * bpp + if bpp == 3 { c } else { 0 };
-        f32::from(frame.data[o])
+        let o = (y - oy) * part.stride + (x - ox) * bpp + if bpp == 3 { c } else { 0 };
+        f32::from(part.data[o])
     };
-    for oy in 0..size {
-        let y = (rect.y1 + (oy as f32 + 0.5) * sy - 0.5).clamp(0.0, (fh - 1) as f32);
+    for row in 0..size {
+        let y = crop_coord(rect.y1, row, sy, fh);
         let y0 = y as usize;
         let y1 = (y0 + 1).min(fh - 1);
         let ly = y - y0 as f32;
-        for ox in 0..size {
-            let x = (rect.x1 + (ox as f32 + 0.5) * sx - 0.5).clamp(0.0, (fw - 1) as f32);
+        for col in 0..size {
+            let x = crop_coord(rect.x1, col, sx, fw);
             let x0 = x as usize;
             let x1 = (x0 + 1).min(fw - 1);
             let lx = x - x0 as f32;
             for c in 0..3 {
                 let top = px(x0, y0, c) * (1.0 - lx) + px(x1, y0, c) * lx;
                 let bottom = px(x0, y1, c) * (1.0 - lx) + px(x1, y1, c) * lx;
-                out[c * plane + oy * size + ox] = top * (1.0 - ly) + bottom * ly;
+                out[c * plane + row * size + col] = top * (1.0 - ly) + bottom * ly;
             }
         }
     }
@@ -163,5 +216,49 @@ mod tests {
         assert!((out[0] - 45.0).abs() < 1e-3 && (out[1] - 65.0).abs() < 1e-3, "{:?}", &out[..4]);
         // Blue grows with y by 20 per output row.
         assert!((out[32] - 40.0).abs() < 1e-3 && (out[36] - 60.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_crop_of_its_footprint_alone_equals_the_crop_of_the_whole_frame() {
+        let (w, h) = (64usize, 40usize);
+        let data: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+        let whole = FrameView {
+            data: &data,
+            width: w as u32,
+            height: h as u32,
+            stride: w * 3,
+            format: FrameFormat::Rgb24,
+        };
+        for rect in [
+            BBox::new(3.3, 2.7, 20.9, 31.2),
+            BBox::new(0.0, 0.0, 64.0, 40.0),
+            BBox::new(50.5, 30.25, 63.9, 39.9),
+            BBox::new(10.0, 10.0, 10.5, 10.5),
+        ] {
+            let mut expect = vec![0.0; 3 * 8 * 8];
+            crop_resized(&whole, &rect, 8, &mut expect);
+            let (x0, y0, x1, y1) = crop_footprint(&rect, 8, w, h);
+            let (pw, ph) = (x1 - x0 + 1, y1 - y0 + 1);
+            let mut part = Vec::new();
+            for y in y0..=y1 {
+                part.extend_from_slice(&data[(y * w + x0) * 3..(y * w + x1 + 1) * 3]);
+            }
+            let view = FrameView {
+                data: &part,
+                width: pw as u32,
+                height: ph as u32,
+                stride: pw * 3,
+                format: FrameFormat::Rgb24,
+            };
+            let mut got = vec![1.0; 3 * 8 * 8];
+            crop_resized_part(&view, (x0, y0), (w, h), &rect, 8, &mut got);
+            assert_eq!(got, expect, "{rect:?}");
+            // One pixel short of the footprint: refused (zeros), never a wrong read.
+            if pw > 1 {
+                let short = FrameView { width: pw as u32 - 1, ..view };
+                crop_resized_part(&short, (x0, y0), (w, h), &rect, 8, &mut got);
+                assert!(got.iter().all(|&v| v == 0.0));
+            }
+        }
     }
 }

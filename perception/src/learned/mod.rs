@@ -16,7 +16,9 @@ pub mod nets;
 pub mod npy;
 pub mod tokens;
 
-pub use features::{ROI_ALIGN_BINS, crop_resized, roi_align, roi_align_len};
+pub use features::{
+    ROI_ALIGN_BINS, crop_footprint, crop_resized, crop_resized_part, roi_align, roi_align_len,
+};
 pub use nets::{NetFacts, POLICY_INPUTS, RoiEncoder, SetTransformerNet};
 pub use tokens::{DET_DIM, MOTION_DIM, TokenBatch, TokenBuilder, TokenShape};
 
