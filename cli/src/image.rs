@@ -48,7 +48,9 @@ pub fn write_png(
     let mut enc = png::Encoder::new(BufWriter::new(file), width, height);
     enc.set_color(if channels == 3 { png::ColorType::Rgb } else { png::ColorType::Grayscale });
     enc.set_depth(png::BitDepth::Eight);
-    enc.set_compression(png::Compression::Fast);
+    // Fastest: the Up filter with fdeflate's fastest mode. Fast chose a filter per row
+    // (adaptive), which took a fifth of `fovea scene`'s time at 1080p; the pixels are the same.
+    enc.set_compression(png::Compression::Fastest);
     let mut w = enc.write_header().with_context(|| format!("writing {}", path.display()))?;
     w.write_image_data(data).with_context(|| format!("writing {}", path.display()))?;
     w.finish().with_context(|| format!("writing {}", path.display()))?;

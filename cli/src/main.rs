@@ -186,6 +186,9 @@ enum Command {
         /// Soccer: boards; road: signs per 60 m.
         #[arg(long)]
         text_patches: Option<u32>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
 }
 
@@ -491,6 +494,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         height,
         players,
         text_patches,
+        jobs,
     } = &args.command
     {
         let kind = fovea_scene::SceneKind::from_name(kind)
@@ -519,6 +523,9 @@ fn run(args: Args) -> anyhow::Result<()> {
             frames: *frames,
             scale: *scale,
             out,
+            jobs: jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            }),
         });
     }
     if let Command::Eval {

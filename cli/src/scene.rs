@@ -4,6 +4,7 @@
 
 use std::io::Write as _;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::Context as _;
 use fovea_scene::{ImageMut, PixelRect, Scene, SceneConfig};
@@ -24,6 +25,9 @@ pub struct SceneArgs<'a> {
     pub scale: f64,
     /// Output folder.
     pub out: &'a Path,
+    /// Worker threads rendering and writing frames (frames are independent; the files are
+    /// the same whatever the number).
+    pub jobs: usize,
 }
 
 /// Writes `NNNNNN.png` per frame and `truth.json` (every frame's objects: id, class, box in
@@ -39,14 +43,40 @@ pub fn run(a: &SceneArgs<'_>) -> anyhow::Result<()> {
         ((f64::from(sh) * a.scale).round() as u32).max(1),
     );
     std::fs::create_dir_all(a.out).with_context(|| a.out.display().to_string())?;
-    let mut pixels = vec![0u8; (w * h * 3) as usize];
+    if a.jobs == 0 {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    // Frame i goes to worker i mod jobs; progress counts frames written by all of them.
+    let written = AtomicU64::new(0);
+    let jobs = a.jobs.min(usize::try_from(a.frames).unwrap_or(usize::MAX)).max(1);
+    std::thread::scope(|s| -> anyhow::Result<()> {
+        let workers: Vec<_> = (0..jobs)
+            .map(|k| {
+                let (scene, written) = (&scene, &written);
+                s.spawn(move || -> anyhow::Result<()> {
+                    let mut pixels = vec![0u8; (w * h * 3) as usize];
+                    for i in (k as u64..a.frames).step_by(jobs) {
+                        let mut img = ImageMut::rgb24(&mut pixels, w, h);
+                        scene.render(a.start + i, PixelRect::new(0, 0, sw, sh), &mut img)?;
+                        write_png(&a.out.join(format!("{i:06}.png")), w, h, 3, &pixels)?;
+                        let n = written.fetch_add(1, Ordering::Relaxed) + 1;
+                        if n % 50 == 0 || n == a.frames {
+                            eprintln!("scene: {n}/{} frames", a.frames);
+                        }
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        for worker in workers {
+            worker.join().map_err(|_| anyhow::anyhow!("a render worker panicked"))??;
+        }
+        Ok(())
+    })?;
     let mut gt = Vec::new();
     let mut frames = Vec::new();
     for i in 0..a.frames {
         let seq = a.start + i;
-        let mut img = ImageMut::rgb24(&mut pixels, w, h);
-        scene.render(seq, PixelRect::new(0, 0, sw, sh), &mut img)?;
-        write_png(&a.out.join(format!("{i:06}.png")), w, h, 3, &pixels)?;
         scene.ground_truth(seq, &mut gt);
         let objects: Vec<_> = gt
             .iter()
@@ -66,9 +96,6 @@ pub fn run(a: &SceneArgs<'_>) -> anyhow::Result<()> {
             })
             .collect();
         frames.push(json!({ "sequence": seq, "objects": objects }));
-        if (i + 1) % 50 == 0 || i + 1 == a.frames {
-            eprintln!("scene: {}/{} frames", i + 1, a.frames);
-        }
     }
     let truth = json!({
         "sensor": [sw, sh],
