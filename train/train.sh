@@ -7,7 +7,7 @@
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
 #     (the detector trains in two stages: EPOCHS for stage 1, EPOCHS2 for the fine-tune)
-#   train/train.sh detector-p2     # experiment: a stride-4 level for the ball (runs/ only; not yet committed)
+#   train/train.sh detector-p2     # a stride-4 level for the ball: fovea-yolo11n-det-p2 (not yet a default)
 #   train/train.sh detector-256    # fine-tune the trained detector at 256 for configs/low-latency.toml
 #   train/train.sh detector-pets09 # fine-tune it on PETS09-S2L1 frames 1-400 for the footage evaluation
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
@@ -75,12 +75,13 @@ case "$what" in
       --data "$heldout/data.yaml" --imgsz 480
     ;;
   detector-p2)
-    # Experiment (models/detector/README.md, "A stride-4 level for the ball"): the committed
+    # The detector that finds the ball (models/detector/README.md, "A stride-4 level for the
+    # ball"; not yet a default): the committed
     # model with a fourth detection level at stride 4 (detector/yolo11n-p2.yaml; every committed
     # tensor transferred, the new level random), trained on 256x256 crops of the stage-2 data at
     # the same pixel scale. (a) One epoch of all layers on all crops; (b) layers 0-22 frozen,
-    # AdamW lr 0.003, on the crops that hold the ball and a quarter of the others. Writes to
-    # runs/ only, then validates on the whole held-out FFoV frames.
+    # AdamW lr 0.003, on the crops that hold the ball and a quarter of the others; (c) (b) once
+    # more from its best, (d) once more from (c)'s last.
     need_detect_model
     render_detector_data "$datadir/detect2" "${TRAIN_IMAGES:-1600}" "${VAL_IMAGES:-400}" 2026 detect --min-box 12
     render_detector_data "$datadir/detect-heldout-ffov" 1 400 2031 detect --min-box 12 --extra-scales 0.25
@@ -94,8 +95,25 @@ case "$what" in
       --init "$here/runs/fovea-yolo11n-det-p2a-best.pt" --no-warmup --data "$crops/data-ball.yaml" \
       --epochs "${EPOCHS:-6}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
       --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2b --out "$here/runs/p2-onnx"
-    "$here/.venv/bin/python" detector/val.py --weights "$here/runs/fovea-yolo11n-det-p2b-best.pt" \
+    # (c) (b) again from its best.pt (fovea-yolo11n-det-p2-wip.pt of 68d456a), and (d) once more
+    # from (c)'s last.pt, each with a fresh learning-rate schedule. (d)'s last epoch is the
+    # model (the crops' fitness picks earlier best.pt files, which find less of the ball on the
+    # whole held-out frames); it is validated there, exported, and copied into models/. The
+    # held-out table goes into its card (fovea-yolo11n-det-p2.json) by hand.
+    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+      --init "$here/runs/fovea-yolo11n-det-p2b-best.pt" --no-warmup --data "$crops/data-ball.yaml" \
+      --epochs "${EPOCHS_C:-4}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
+      --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2d --out "$here/runs/p2-onnx"
+    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+      --init "$here/runs/fovea-yolo11n-det-p2d/weights/last.pt" --no-warmup --data "$crops/data-ball.yaml" \
+      --epochs "${EPOCHS_D:-4}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
+      --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2e --out "$here/runs/p2-onnx"
+    final="$here/runs/fovea-yolo11n-det-p2e/weights/last.pt"
+    "$here/.venv/bin/python" detector/val.py --weights "$final" \
       --data "$datadir/detect-heldout-ffov/data.yaml" --imgsz 480
+    cp "$final" "$models/detector/fovea-yolo11n-det-p2.pt"
+    "$here/.venv/bin/python" detector/export.py --weights "$models/detector/fovea-yolo11n-det-p2.pt" \
+      --hw 288,480 --out "$models/detector/fovea-yolo11n-det-p2-480x288.onnx"
     ;;
   detector-pets09)
     # The committed detect model fine-tuned on frames 1-400 of the

@@ -181,6 +181,30 @@ fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
 }
 
 #[test]
+fn the_stride_4_model_runs_through_tract_and_finds_the_ball_the_committed_one_misses() {
+    // models/detector/fovea-yolo11n-det-p2-480x288.onnx: four detection levels (strides 4, 8,
+    // 16, 32: 11475 anchors at 480x288) through the same decoder, and the same p3 map.
+    let mut det = detector("fovea-yolo11n-det-p2-480x288.onnx", YoloVariant::Detect);
+    let facts = det.facts();
+    assert_eq!((facts.input_width, facts.input_height, facts.classes), (480, 288, 4));
+    let p2 = ffov_counts(&mut det);
+    let committed =
+        ffov_counts(&mut detector("fovea-yolo11n-det-480x288.onnx", YoloVariant::Detect));
+    eprintln!("stride-4 model: {p2:?}\ncommitted model: {committed:?}");
+    assert!(
+        p2.recall(ObjectClass::Ball) > committed.recall(ObjectClass::Ball),
+        "ball: {p2:?} vs {committed:?}"
+    );
+    // Regression guards below what the file does on these frames at the daemon's confidence
+    // 0.25 (2026-12-18): 7/9 balls (the committed model 0/9), 84/84 players, 9/9 referees,
+    // 11/13 text boards, 112 of 119 detections right.
+    assert!(p2.recall(ObjectClass::Ball) >= 0.5, "ball recall {p2:?}");
+    assert!(p2.recall(ObjectClass::Player) >= 0.9, "player recall {p2:?}");
+    assert!(p2.recall(ObjectClass::Referee) >= 0.7, "referee recall {p2:?}");
+    assert!(p2.precision() >= 0.9, "precision {p2:?}");
+}
+
+#[test]
 fn the_model_fine_tuned_at_256_finds_more_than_the_480_model_exported_at_256() {
     // configs/low-latency.toml's detector, and the same size exported from the 480 weights.
     let mut tuned = detector("fovea-yolo11n-det-ft256-256x160.onnx", YoloVariant::Detect);
