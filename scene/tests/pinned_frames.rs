@@ -94,7 +94,7 @@ fn frames_hash_to_their_recorded_values() {
     );
 }
 
-/// Recorded at d75a443's renderer (`FOVEA_PRINT_PINNED=1` prints the current values).
+/// Recorded with the renderer of 87a9e4d (`FOVEA_PRINT_PINNED=1` prints the current values).
 #[rustfmt::skip]
 const PINNED: [u64; 63] = [
     0x5ad9c91ec156e0f1,
