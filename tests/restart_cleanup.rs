@@ -1,12 +1,14 @@
 //! Crash and restart: after `kill -9` the daemon's shared-memory resources stay behind; the next
 //! start removes them (dead-node cleanup) and serves again, and a client that kept its
-//! subscription across the crash receives the new daemon's frames.
+//! subscription across the crash receives the new daemon's frames. Also crowded services: idle
+//! clients holding every subscriber slot, and a second daemon on the same camera, are named as
+//! such, and the operator still gets the daemon's statistics.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use std::time::{Duration, Instant};
 
 use fovea_shm::admin::{Liveness, list_services};
-use fovea_shm::{CameraName, Shm, Topic};
+use fovea_shm::{CameraName, Shm, ShmError, Topic};
 use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain};
 
 #[test]
@@ -48,5 +50,64 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     assert_eq!(roi.publishers(), 1);
 
     let (status, log) = second.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+}
+
+#[test]
+fn full_services_and_a_second_daemon_are_named_and_the_operator_still_gets_statistics() {
+    let domain = Domain::new();
+    let config = domain.dir.path().join("two-subscribers.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "{DEFAULT_BODY}\n[services]\nmax-subscribers = 2\niceoryx2-config = \"{}\"\n",
+            domain.iceoryx2_config.display()
+        ),
+    )
+    .unwrap();
+    let mut daemon = Daemon::spawn(&config, &[]);
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+
+    // Two idle clients take every subscriber slot of both frame services.
+    let cam = CameraName::new("mock0").unwrap();
+    let idle: Vec<Shm> =
+        (0..2).map(|i| Shm::new(&format!("idle{i}"), &domain.shm_config()).unwrap()).collect();
+    let _held: Vec<_> = idle
+        .iter()
+        .flat_map(|shm| [Topic::Ffov, Topic::Roi].map(|t| shm.frame_subscriber(&cam, t).unwrap()))
+        .collect();
+    let third = Shm::new("third", &domain.shm_config()).unwrap();
+    match third.frame_subscriber(&cam, Topic::Roi) {
+        Err(ShmError::Full { service }) => assert_eq!(service, "fovea/mock0/roi"),
+        Err(e) => panic!("a third subscriber: {e}"),
+        Ok(_) => panic!("a third subscriber got into a 2-subscriber service"),
+    }
+
+    // fovea stat says why the streams are missing and shows the daemon's statistics.
+    let out = domain.fovea(&["stat", "--duration", "1.5", "--json"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "fovea stat: {stderr}");
+    assert!(stderr.contains("every subscriber slot is taken"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().expect("no report")).unwrap();
+    assert_eq!(last["daemon"]["state"], "streaming", "{last}");
+    assert_eq!(last["streams"].as_array().map(Vec::len), Some(0), "{last}");
+    // fovea snapshot needs the frames and says which service is full.
+    let snap = domain.dir.path().join("snap");
+    let out = domain.fovea(&["snapshot", "--out", snap.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("every subscriber slot is taken"), "{stderr}");
+
+    // A second daemon on the same camera stops, saying that the camera is served already.
+    let mut second = Daemon::spawn(&config, &[]);
+    let status = second.wait(Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(300)); // the log reader's last lines
+    let log = second.log();
+    assert!(!status.success(), "{log}");
+    assert!(log.contains("another fovead serves camera \"mock0\""), "{log}");
+
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");
 }

@@ -4,7 +4,7 @@
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use fovea_shm::{CameraName, Shm, Stats, Topic, wait_any};
+use fovea_shm::{CameraName, FrameSubscriber, Listens, Shm, ShmError, Stats, Topic, wait_any};
 use serde::Serialize;
 
 use crate::common::{now_ns, open_frames, percentiles, stopped};
@@ -146,19 +146,37 @@ pub fn run(
     json: bool,
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
-    let ffov = open_frames(shm, camera, Topic::Ffov, Duration::from_secs(5))?;
-    let roi = open_frames(shm, camera, Topic::Roi, Duration::from_secs(5))?;
+    // A frame service with every subscriber slot taken (idle clients) leaves the daemon's own
+    // statistics, whose service keeps slots for operators (fovea_shm::OPERATOR_SLOTS).
+    let frames = |topic: Topic| -> anyhow::Result<Option<FrameSubscriber>> {
+        match open_frames(shm, camera, topic, Duration::from_secs(5)) {
+            Ok(s) => Ok(Some(s)),
+            Err(e) if matches!(e.downcast_ref::<ShmError>(), Some(ShmError::Full { .. })) => {
+                eprintln!("fovea stat: {e}; showing the daemon's statistics without this stream");
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    };
+    let subs = [frames(Topic::Ffov)?, frames(Topic::Roi)?];
     let stats = shm.stats_subscriber(camera)?;
     let start = Instant::now();
     let mut windows = [StreamWindow::default(), StreamWindow::default()];
     let mut daemon: Option<Stats> = None;
     let mut roi_crop = None;
     let mut window_start = Instant::now();
+    // What to wait on: the stats, then each stream that is open (index into `subs`).
+    let mut sources: Vec<&dyn Listens> = vec![&stats];
+    let open: Vec<usize> = (0..2).filter(|&i| subs[i].is_some()).collect();
+    for sub in subs.iter().flatten() {
+        sources.push(sub);
+    }
     loop {
-        let fired = wait_any(&[&ffov, &roi, &stats], Duration::from_millis(100))?;
+        let fired = wait_any(&sources, Duration::from_millis(100))?;
         let now = now_ns();
-        for (i, sub) in [&ffov, &roi].into_iter().enumerate() {
-            if !fired[i] {
+        for (k, &i) in open.iter().enumerate() {
+            let Some(sub) = &subs[i] else { continue };
+            if !fired[k + 1] {
                 continue;
             }
             while let Some(frame) = sub.try_next()? {
@@ -180,10 +198,13 @@ pub fn run(
             let r = Report {
                 camera: camera.to_string(),
                 elapsed_s: start.elapsed().as_secs_f64(),
-                streams: vec![
-                    report("ffov", &mut windows[0], secs),
-                    report("roi", &mut windows[1], secs),
-                ],
+                streams: ["ffov", "roi"]
+                    .into_iter()
+                    .zip(windows.iter_mut())
+                    .zip(&subs)
+                    .filter(|(_, sub)| sub.is_some())
+                    .map(|((name, w), _)| report(name, w, secs))
+                    .collect(),
                 roi_crop,
                 daemon: daemon.map(|s| DaemonReport {
                     state: state_name(s.state),

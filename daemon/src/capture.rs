@@ -73,8 +73,12 @@ pub struct CaptureStage {
     pub camera_id: u32,
     /// iceoryx2 configuration.
     pub shm: ShmConfig,
-    /// Subscribers per service.
+    /// Client subscribers per service.
     pub max_subscribers: usize,
+    /// Subscribers the daemon's own stages take of the FFoV and the ROI service, on top of
+    /// `max_subscribers` (the inference or the policy thread on the FFoV, the learned policy
+    /// on the ROI).
+    pub own_subscribers: [usize; 2],
     /// The sensor, opened and configured.
     pub sensor: Box<dyn Sensor + Send>,
     /// The applied stream configuration.
@@ -98,22 +102,22 @@ impl CaptureStage {
     /// [`CaptureError`] when shared memory fails or the sensor fails unrecoverably.
     pub fn run(mut self) -> Result<(), CaptureError> {
         let shm = Shm::new("fovead_capture", &self.shm)?;
-        let qos = Qos::frames(self.max_subscribers);
-        let publisher = |topic, stream| -> Result<Option<FramePublisher>, ShmError> {
+        let qos = |own: usize| Qos::frames(self.max_subscribers + own);
+        let publisher = |topic, stream, qos| -> Result<Option<FramePublisher>, ShmError> {
             if !self.streams.enabled(stream) {
                 return Ok(None);
             }
             shm.frame_publisher(&self.camera, topic, qos, self.streams.frame_len(stream)).map(Some)
         };
-        let ffov = publisher(Topic::Ffov, StreamKind::Ffov)?;
-        let roi = publisher(Topic::Roi, StreamKind::Roi)?;
+        let ffov = publisher(Topic::Ffov, StreamKind::Ffov, qos(self.own_subscribers[0]))?;
+        let roi = publisher(Topic::Roi, StreamKind::Roi, qos(self.own_subscribers[1]))?;
         tracing::info!(
             ffov = ffov.as_ref().map_or("(off)", |p| p.name()),
             roi = roi.as_ref().map_or("(off)", |p| p.name()),
             ffov_bytes = ffov.as_ref().map_or(0, |p| p.max_len()),
             roi_bytes = roi.as_ref().map_or(0, |p| p.max_len()),
             roi_period = self.streams.roi_period.max(1),
-            chunks_per_publisher = qos.chunks(1),
+            chunks_per_publisher = qos(self.own_subscribers[0]).chunks(1),
             "frame services up"
         );
         self.sensor.start()?;

@@ -350,6 +350,9 @@ pub fn run_with(
         camera_id: config.camera_id,
         shm: shm_config.clone(),
         max_subscribers: config.max_subscribers,
+        // At most one stage reads the FFoV (inference, or the policy as its frame clock); the
+        // learned policy reads the ROI.
+        own_subscribers: [1, usize::from(matches!(config.policy.kind, PolicyKind::Learned(_)))],
         sensor,
         streams,
         plans: plan_rx,

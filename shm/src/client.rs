@@ -133,6 +133,8 @@ impl Shm {
         r.map_err(|reason| {
             if reason.contains("DoesNotExist") {
                 ShmError::NotFound { service: name.to_owned() }
+            } else if is_full(&reason) {
+                ShmError::Full { service: name.to_owned() }
             } else {
                 ShmError::Service { service: name.to_owned(), op: "event", reason }
             }
@@ -466,14 +468,32 @@ impl Shm {
     }
 }
 
+/// Whether an iceoryx2 error says that the service has no slot left for another port or node.
+fn is_full(reason: &str) -> bool {
+    ["ExceedsMaxSupportedSubscribers", "ExceedsMaxSupportedListeners", "ExceedsMaxNumberOfNodes"]
+        .iter()
+        .any(|r| reason.contains(r))
+}
+
 fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> ShmError {
-    ShmError::Port { service: service.to_owned(), port, reason: format!("{e:?}") }
+    let reason = format!("{e:?}");
+    if is_full(&reason) {
+        ShmError::Full { service: service.to_owned() }
+    } else if reason.contains("ExceedsMaxSupportedPublishers") {
+        // Service names are `fovea/<camera>/<topic>`.
+        let camera = service.split('/').nth(1).unwrap_or(service).to_owned();
+        ShmError::AlreadyServed { service: service.to_owned(), camera }
+    } else {
+        ShmError::Port { service: service.to_owned(), port, reason }
+    }
 }
 
 fn open_err(service: &str, e: impl core::fmt::Debug) -> ShmError {
     let reason = format!("{e:?}");
     if reason.contains("DoesNotExist") {
         ShmError::NotFound { service: service.to_owned() }
+    } else if is_full(&reason) {
+        ShmError::Full { service: service.to_owned() }
     } else {
         ShmError::Service { service: service.to_owned(), op: "open", reason }
     }

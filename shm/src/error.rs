@@ -53,6 +53,25 @@ pub enum ShmError {
         /// Why.
         reason: String,
     },
+    /// Every subscriber (or node) slot of the service is taken: as many clients as the
+    /// daemon's `services.max-subscribers` are attached already.
+    #[error(
+        "{service}: every subscriber slot is taken (the daemon's services.max-subscribers); close a client or raise that setting"
+    )]
+    Full {
+        /// Service name.
+        service: String,
+    },
+    /// The service has its one publisher already: another daemon serves this camera.
+    #[error(
+        "{service} is already published: another fovead serves camera {camera:?} (stop it, or give this one another camera.name)"
+    )]
+    AlreadyServed {
+        /// Service name.
+        service: String,
+        /// The camera.
+        camera: String,
+    },
     /// A frame larger than the publisher was sized for.
     #[error("{service}: a {len}-byte frame exceeds the publisher's {max}-byte samples")]
     TooLarge {

@@ -40,7 +40,7 @@ pub use client::{
     TypeInfo, wait_any,
 };
 pub use error::ShmError;
-pub use services::{CameraName, Qos, Topic, service_name};
+pub use services::{CameraName, OPERATOR_SLOTS, Qos, Topic, service_name};
 pub use wire::{
     DetectionsMsg, FrameHeader, MAX_DETECTIONS, MAX_PLAN_ENTRIES, MAX_TRACKS, PlanEntry, RoiPlan,
     Stats, TracksMsg, WireDetection, WireRect, WireTrack,

@@ -89,6 +89,10 @@ pub fn parse_service_name(name: &str) -> Option<(String, Topic)> {
     Some((camera.to_owned(), Topic::from_suffix(topic)?))
 }
 
+/// Subscribers of the statistics service beyond `services.max-subscribers`: room for the
+/// operator's tools when clients have taken every slot of the frame services.
+pub const OPERATOR_SLOTS: usize = 4;
+
 /// Quality of service of a publish-subscribe service, as the daemon creates it. Clients open
 /// services without QoS requirements and get these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,9 +124,15 @@ impl Qos {
         Self { max_subscribers, buffer: 4, borrowed: 2, history: 1 }
     }
 
-    /// Statistics: the last message replayed.
+    /// Statistics: the last message replayed, with [`OPERATOR_SLOTS`] subscribers more than
+    /// the other services, so that `fovea stat` gets in when idle clients fill those.
     pub const fn stats(max_subscribers: usize) -> Self {
-        Self { max_subscribers, buffer: 2, borrowed: 1, history: 1 }
+        Self {
+            max_subscribers: max_subscribers + OPERATOR_SLOTS,
+            buffer: 2,
+            borrowed: 1,
+            history: 1,
+        }
     }
 
     /// Chunks iceoryx2 preallocates per publisher:
