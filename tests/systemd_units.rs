@@ -40,6 +40,8 @@ fn unit_passes_systemd_analyze_verify() {
         "Type=notify",
         "WatchdogSec=",
         "Restart=on-failure",
+        // fovead exits 2 for a bad configuration or model: no restart loop on it.
+        "RestartPreventExitStatus=2",
         "User=fovea",
         "RemoveIPC=no",
         "DeviceAllow=char-usb_device rw",

@@ -73,52 +73,147 @@ pub enum DaemonError {
     /// No first frame arrived in time.
     #[error("no frame within {0:?} of start-up")]
     NoFirstFrame(Duration),
-    /// The detector model could not be read or loaded.
-    #[error("detector {path}: {reason}")]
-    Detector {
-        /// Model file.
-        path: String,
-        /// Why.
-        reason: String,
-    },
-    /// A learned-policy network could not be read or loaded.
-    #[error("learned policy {path}: {reason}")]
-    Policy {
-        /// Model file.
+    /// A model file that the configuration names cannot be read, or is not the model its key
+    /// needs: a configuration error, which `fovead` reports as one and exits 2 for
+    /// ([`DaemonError::as_config_error`]).
+    #[error("{path} (key `{key}`): {reason}")]
+    Model {
+        /// The configuration key that names the file.
+        key: &'static str,
+        /// The model file.
         path: String,
         /// Why.
         reason: String,
     },
 }
 
+impl DaemonError {
+    /// This error as an error of the configuration file `file`, when it is one (a model that
+    /// the file names is missing, corrupt or of the wrong kind), so that it is reported like
+    /// any other bad key.
+    pub fn as_config_error(&self, file: &str) -> Option<ConfigError> {
+        match self {
+            Self::Model { key, path, reason } => Some(ConfigError {
+                file: file.to_owned(),
+                key: Some((*key).to_owned()),
+                reason: format!("{path}: {reason}"),
+            }),
+            _ => None,
+        }
+    }
+}
+
+fn model_error(key: &'static str, path: &std::path::Path, reason: String) -> DaemonError {
+    DaemonError::Model { key, path: path.display().to_string(), reason }
+}
+
+fn read_model(key: &'static str, path: &std::path::Path) -> Result<Vec<u8>, DaemonError> {
+    std::fs::read(path).map_err(|e| model_error(key, path, format!("cannot read: {e}")))
+}
+
+/// Loads the configured saliency detector (key `detector.model`).
+fn load_detector(
+    d: &config::DetectorSettings,
+) -> Result<fovea_perception::detector::YoloDetector, DaemonError> {
+    const KEY: &str = "detector.model";
+    let bytes = read_model(KEY, &d.model)?;
+    let variant = match d.config.variant {
+        fovea_perception::detector::YoloVariant::Detect => "detect",
+        fovea_perception::detector::YoloVariant::Obb => "obb",
+    };
+    fovea_perception::detector::YoloDetector::new(&bytes, d.config).map_err(|e| {
+        model_error(KEY, &d.model, format!("not a usable YOLO-11n {variant} export: {e}"))
+    })
+}
+
+/// Checks that the learned policy can be fed by the detector: its object tokens carry
+/// RoIAlign features of the detector's `p3` map, so the map's size must be the one the policy
+/// was trained on.
+fn check_learned_features(
+    l: &config::LearnedSettings,
+    parts: &policy::LearnedParts,
+    detector: &fovea_perception::detector::ModelFacts,
+    detector_path: &std::path::Path,
+) -> Result<(), DaemonError> {
+    let want = parts.policy.shape().global_dim;
+    let reason = match detector.feature_channels {
+        Some(c) if fovea_perception::learned::roi_align_len(c) == want => return Ok(()),
+        Some(c) => format!(
+            "expects {want}-d detector features; the p3 map of {} gives {} ({c} channels)",
+            detector_path.display(),
+            fovea_perception::learned::roi_align_len(c)
+        ),
+        None => format!(
+            "expects {want}-d detector features; {} has no p3 output (export it with train/detector/export.py)",
+            detector_path.display()
+        ),
+    };
+    Err(model_error("policy.learned-model", &l.model, reason))
+}
+
+/// Loads every model the configuration names, exactly as start-up does, and checks that they
+/// fit together: what `fovead --check-config` runs. Returns one line per model.
+///
+/// # Errors
+/// [`DaemonError::Model`] naming the key and the file.
+pub fn check_models(config: &DaemonConfig) -> Result<Vec<String>, DaemonError> {
+    let mut lines = Vec::new();
+    let detector = match &config.detector {
+        Some(d) => {
+            let f = load_detector(d)?.facts();
+            lines.push(format!(
+                "detector {}: {}x{} input, {} classes, {:.2} M parameters, {:.2} GFLOPs",
+                d.model.display(),
+                f.input_width,
+                f.input_height,
+                f.classes,
+                f.parameters as f64 / 1e6,
+                f.gflops
+            ));
+            Some((d, f))
+        }
+        None => None,
+    };
+    if let PolicyKind::Learned(l) = &config.policy.kind {
+        let parts = load_learned(l)?;
+        if let Some((d, f)) = &detector {
+            check_learned_features(l, &parts, f, &d.model)?;
+        }
+        let shape = parts.policy.shape();
+        lines.push(format!(
+            "learned policy {} with ROI encoder {}: {} objects, {} frames of history, {} planned",
+            l.model.display(),
+            l.encoder.display(),
+            shape.max_objects,
+            shape.history,
+            shape.horizon
+        ));
+    }
+    Ok(lines)
+}
+
 /// Loads the learned policy's two networks (one thread each: they run on the policy thread).
 fn load_learned(l: &config::LearnedSettings) -> Result<policy::LearnedParts, DaemonError> {
     use fovea_perception::learned::{Decode, LearnedPolicy, RoiEncoder, SetTransformerNet};
-    let read = |p: &std::path::Path| {
-        std::fs::read(p).map_err(|e| DaemonError::Policy {
-            path: p.display().to_string(),
-            reason: e.to_string(),
-        })
-    };
-    let err = |p: &std::path::Path| {
-        let path = p.display().to_string();
-        move |e: fovea_perception::learned::LearnedError| DaemonError::Policy {
-            path,
-            reason: e.to_string(),
-        }
-    };
-    let net = SetTransformerNet::new(&read(&l.model)?, 1).map_err(err(&l.model))?;
-    let encoder = RoiEncoder::new(&read(&l.encoder)?, 1).map_err(err(&l.encoder))?;
+    const MODEL: &str = "policy.learned-model";
+    const ENCODER: &str = "policy.roi-encoder";
+    let net = SetTransformerNet::new(&read_model(MODEL, &l.model)?, 1).map_err(|e| {
+        model_error(MODEL, &l.model, format!("not a usable Set Transformer policy: {e}"))
+    })?;
+    let encoder = RoiEncoder::new(&read_model(ENCODER, &l.encoder)?, 1)
+        .map_err(|e| model_error(ENCODER, &l.encoder, format!("not a usable ROI encoder: {e}")))?;
     let shape = net.shape();
     if shape.roi_dim != encoder.dim() {
-        return Err(DaemonError::Policy {
-            path: l.model.display().to_string(),
-            reason: format!(
-                "expects {}-d ROI features; the encoder gives {}",
+        return Err(model_error(
+            MODEL,
+            &l.model,
+            format!(
+                "expects {}-d ROI features; the encoder {} gives {}",
                 shape.roi_dim,
+                l.encoder.display(),
                 encoder.dim()
             ),
-        });
+        ));
     }
     let (nf, ef) = (net.facts(), encoder.facts());
     tracing::info!(
@@ -287,14 +382,10 @@ pub fn run_with(
 
     let detector = match &config.detector {
         Some(d) => {
-            let path = d.model.display().to_string();
-            let bytes = std::fs::read(&d.model)
-                .map_err(|e| DaemonError::Detector { path: path.clone(), reason: e.to_string() })?;
-            let det = fovea_perception::detector::YoloDetector::new(&bytes, d.config)
-                .map_err(|e| DaemonError::Detector { path: path.clone(), reason: e.to_string() })?;
+            let det = load_detector(d)?;
             let f = det.facts();
             tracing::info!(
-                model = %path,
+                model = %d.model.display(),
                 input = %format!("{}x{}", f.input_width, f.input_height),
                 classes = f.classes,
                 parameters = f.parameters,
@@ -314,7 +405,13 @@ pub fn run_with(
 
     let planner = match (&config.policy.kind, policy::make_policy(&config.policy, streams.fps)) {
         (_, Some(p)) => policy::Planner::Heuristic(p),
-        (PolicyKind::Learned(l), None) => policy::Planner::Learned(Box::new(load_learned(l)?)),
+        (PolicyKind::Learned(l), None) => {
+            let parts = load_learned(l)?;
+            if let (Some(det), Some(d)) = (&detector, &config.detector) {
+                check_learned_features(l, &parts, &det.facts(), &d.model)?;
+            }
+            policy::Planner::Learned(Box::new(parts))
+        }
         (other, None) => {
             return Err(DaemonError::Stage {
                 stage: "policy",

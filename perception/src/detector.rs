@@ -170,6 +170,10 @@ pub struct ModelFacts {
     pub input_height: u32,
     /// Classes.
     pub classes: usize,
+    /// Channels of the stride-8 feature map exported as the second output (`p3`), which the
+    /// learned policy's RoIAlign features are cut from; `None` when the model has no such
+    /// output.
+    pub feature_channels: Option<usize>,
 }
 
 /// The detector.
@@ -229,6 +233,20 @@ impl YoloDetector {
             )));
         }
         let classes = channels - extra;
+        let feature_channels = match typed.output_outlets().map_err(inference)?.len() {
+            0 | 1 => None,
+            _ => {
+                let p3 = typed.output_fact(1).map_err(inference)?.shape.as_concrete();
+                match p3 {
+                    Some(&[1, c, _, _]) => Some(c),
+                    other => {
+                        return Err(DetectorError::Model(format!(
+                            "output 1 (p3) shape {other:?} is not 1xCxHxW"
+                        )));
+                    }
+                }
+            }
+        };
         let optimized = typed.into_optimized().map_err(inference)?;
         let plan = if cfg.threads > 1 {
             let options = RunOptions {
@@ -254,6 +272,7 @@ impl YoloDetector {
                 input_width: w as u32,
                 input_height: h as u32,
                 classes,
+                feature_channels,
             },
             anchors,
             letterbox: Letterbox { scale: 1.0, pad_x: 0.0, pad_y: 0.0 },

@@ -44,9 +44,18 @@ fn parse_box(s: &str) -> Result<[f64; 4], String> {
 fn main() -> ExitCode {
     let args = Args::parse();
     if let Some(path) = args.check_config {
-        return match DaemonConfig::load(&path) {
-            Ok(cfg) => {
+        // The file, then every model it names, loaded as start-up loads them.
+        let checked = DaemonConfig::load(&path).and_then(|cfg| {
+            fovea_daemon::check_models(&cfg)
+                .map(|models| (cfg, models))
+                .map_err(|e| config_error(&e, &path.display().to_string()))
+        });
+        return match checked {
+            Ok((cfg, models)) => {
                 println!("{}: OK: {}", path.display(), cfg.summary());
+                for m in models {
+                    println!("  {m}");
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -80,11 +89,37 @@ fn main() -> ExitCode {
             tracing::info!("stopped");
             ExitCode::SUCCESS
         }
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("fovead: {e:#}");
-            ExitCode::FAILURE
-        }
+        // A model the configuration names is missing or wrong: a configuration error, exit 2
+        // (the unit's RestartPreventExitStatus=2 then stops systemd restarting it).
+        Err(e) => match e.downcast_ref::<fovea_daemon::DaemonError>() {
+            Some(d) if d.as_config_error(&config.source).is_some() => {
+                report(&format!("invalid configuration: {}", config_error(d, &config.source)));
+                ExitCode::from(2)
+            }
+            _ => {
+                report(&format!("{e:#}"));
+                ExitCode::FAILURE
+            }
+        },
+    }
+}
+
+/// `e` as an error of the configuration file `file` (a model it names), or as it is.
+fn config_error(e: &fovea_daemon::DaemonError, file: &str) -> fovea_daemon::ConfigError {
+    e.as_config_error(file).unwrap_or_else(|| fovea_daemon::ConfigError {
+        file: file.to_owned(),
+        key: None,
+        reason: e.to_string(),
+    })
+}
+
+/// Prints why the daemon stopped, once: through the log when it shows errors (the journal
+/// then has it at error priority), on stderr otherwise.
+fn report(message: &str) {
+    if tracing::enabled!(tracing::Level::ERROR) {
+        tracing::error!("{message}");
+    } else {
+        eprintln!("fovead: {message}");
     }
 }
 
@@ -98,7 +133,7 @@ fn serve(config: &DaemonConfig) -> anyhow::Result<()> {
             .context("installing signal handlers")?;
     }
     tracing::info!(config = %config.source, "{}", config.summary());
-    fovea_daemon::run(config, shutdown).context("fovead")?;
+    fovea_daemon::run(config, shutdown)?;
     Ok(())
 }
 
