@@ -1,0 +1,101 @@
+//! `[services]`, `[stats]`, `[watchdog]` and `[logging]`: how the daemon serves and reports.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use super::raw::{LogFormatName, RawConfig};
+use super::{ConfigError, resolve_path};
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    /// `plain` under systemd (`JOURNAL_STREAM` set), `text` otherwise.
+    Auto,
+    /// Timestamps and colours.
+    Text,
+    /// No timestamps or colours (the journal adds its own).
+    Plain,
+}
+
+/// The validated sections.
+pub(super) struct Services {
+    pub max_subscribers: usize,
+    pub iceoryx2_config: Option<PathBuf>,
+    pub stats_interval: Duration,
+    pub print_stats: bool,
+    pub stage_timeout: Duration,
+    pub log_level: String,
+    pub log_format: LogFormat,
+}
+
+pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Services, ConfigError> {
+    let sv = &raw.services;
+    if sv.max_subscribers == 0 || sv.max_subscribers > 64 {
+        return Err(ConfigError::key(
+            file,
+            "services.max-subscribers",
+            format!("must be 1..=64, got {}", sv.max_subscribers),
+        ));
+    }
+    let iceoryx2_config = sv.iceoryx2_config.as_ref().map(|p| resolve_path(base, p));
+    if let Some(p) = &iceoryx2_config
+        && !p.is_file()
+    {
+        return Err(ConfigError::key(
+            file,
+            "services.iceoryx2-config",
+            format!("{} does not exist", p.display()),
+        ));
+    }
+    if !(100..=60_000).contains(&raw.stats.interval_ms) {
+        return Err(ConfigError::key(
+            file,
+            "stats.interval-ms",
+            format!("must be 100..=60000, got {}", raw.stats.interval_ms),
+        ));
+    }
+    let stage_timeout = stage_timeout(raw, file)?;
+    if tracing_subscriber::EnvFilter::try_new(&raw.logging.level).is_err() {
+        return Err(ConfigError::key(
+            file,
+            "logging.level",
+            format!("not a valid filter: {:?}", raw.logging.level),
+        ));
+    }
+    Ok(Services {
+        max_subscribers: sv.max_subscribers as usize,
+        iceoryx2_config,
+        stats_interval: Duration::from_millis(raw.stats.interval_ms),
+        print_stats: raw.stats.print,
+        stage_timeout,
+        log_level: raw.logging.level.clone(),
+        log_format: match raw.logging.format {
+            LogFormatName::Auto => LogFormat::Auto,
+            LogFormatName::Text => LogFormat::Text,
+            LogFormatName::Plain => LogFormat::Plain,
+        },
+    })
+}
+
+/// `watchdog.stage-timeout-ms`: longer than a healthy wait for a frame.
+fn stage_timeout(raw: &RawConfig, file: &str) -> Result<Duration, ConfigError> {
+    let ms = raw.watchdog.stage_timeout_ms;
+    if !(100..=600_000).contains(&ms) {
+        return Err(ConfigError::key(
+            file,
+            "watchdog.stage-timeout-ms",
+            format!("must be 100..=600000, got {ms}"),
+        ));
+    }
+    if ms <= raw.sensor.frame_timeout_ms {
+        return Err(ConfigError::key(
+            file,
+            "watchdog.stage-timeout-ms",
+            format!(
+                "must exceed sensor.frame-timeout-ms ({}), or a healthy wait for a frame looks like a hang",
+                raw.sensor.frame_timeout_ms
+            ),
+        ));
+    }
+    Ok(Duration::from_millis(ms))
+}
