@@ -163,4 +163,51 @@ mod tests {
     fn chunk_formula() {
         assert_eq!(Qos::frames(8).chunks(1), 34);
     }
+
+    mod properties {
+        use proptest::prelude::*;
+
+        use super::super::*;
+        use crate::wire::FrameHeader;
+
+        fn topic() -> impl Strategy<Value = Topic> {
+            proptest::sample::select(Topic::ALL.to_vec())
+        }
+
+        proptest! {
+            #[test]
+            fn service_names_round_trip(name in "[A-Za-z0-9_-]{1,31}", t in topic()) {
+                let cam = CameraName::new(&name).unwrap();
+                prop_assert_eq!(parse_service_name(&service_name(&cam, t)), Some((name, t)));
+            }
+
+            #[test]
+            fn any_string_is_a_camera_name_exactly_when_the_rule_says(name in any::<String>()) {
+                let rule = (1..=31).contains(&name.len())
+                    && name.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'_' || c == b'-');
+                prop_assert_eq!(CameraName::new(&name).is_ok(), rule);
+            }
+
+            #[test]
+            fn parsing_any_string_never_panics_and_gives_back_its_input(
+                s in "(fovea|other)?/?[A-Za-z0-9_/ -]{0,40}/?(ffov|roi|plan|stats|detections|tracks|x)?",
+            ) {
+                if let Some((camera, t)) = parse_service_name(&s) {
+                    prop_assert_eq!(service_name(&CameraName::new(&camera).unwrap(), t), s);
+                }
+            }
+
+            #[test]
+            fn a_header_keeps_any_camera_name_it_can_hold(name in any::<String>()) {
+                let mut h = FrameHeader::default();
+                h.set_camera(&name);
+                let got = h.camera();
+                // Cut to at most 31 bytes on a character boundary (and at a NUL, if any).
+                prop_assert!(got.len() <= 31 && name.starts_with(got), "{:?} -> {:?}", name, got);
+                if name.len() <= 31 && !name.contains('\0') {
+                    prop_assert_eq!(got, name.as_str());
+                }
+            }
+        }
+    }
 }

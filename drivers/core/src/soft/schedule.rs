@@ -143,4 +143,109 @@ mod tests {
         let a = s.take(6);
         assert_eq!((a.rect.x, a.plan_id, a.source), (30, 2, 4));
     }
+
+    /// The scheduler against a plain model of its rules, over generated runs of plans and
+    /// frames: a newer plan replaces every entry from its first target on, an entry arriving
+    /// for a frame already produced is late, a window applies only to the frame it names, and
+    /// between named frames the last window is held.
+    mod properties {
+        use std::collections::BTreeMap;
+
+        use proptest::prelude::*;
+
+        use super::*;
+
+        #[derive(Debug, Clone)]
+        enum Step {
+            /// A plan whose targets start `ahead - back` frames from the next frame (in the
+            /// past: late entries) and step on by `gaps`.
+            Plan { back: u64, ahead: u64, gaps: Vec<u64>, x: u32 },
+            /// The next frame, `skip` frames on (dropped frames).
+            Frame { skip: u64 },
+        }
+
+        fn step() -> impl Strategy<Value = Step> {
+            prop_oneof![
+                (0u64..4, 0u64..4, proptest::collection::vec(1u64..4, 0..20), 0u32..1000)
+                    .prop_map(|(back, ahead, gaps, x)| Step::Plan { back, ahead, gaps, x }),
+                (0u64..3).prop_map(|skip| Step::Frame { skip }),
+            ]
+        }
+
+        proptest! {
+            #[test]
+            fn the_scheduler_follows_its_rules(steps in proptest::collection::vec(step(), 1..80)) {
+                let default = PixelRect::new(1, 1, 10, 10);
+                let mut s = RoiScheduler::default();
+                s.reset(default);
+                // The model: pending windows by sequence, the held one, the late count.
+                let mut pending: BTreeMap<u64, (u32, u64, u64)> = BTreeMap::new();
+                let mut held: Option<(u32, u64, u64)> = None;
+                let mut late = 0u64;
+                let mut next = 0u64; // the next frame to be produced
+                let mut plan_id = 0u64;
+                for step in steps {
+                    match step {
+                        Step::Plan { back, ahead, gaps, x } => {
+                            plan_id += 1;
+                            let source = next.saturating_sub(1);
+                            let mut seq = next.saturating_sub(back) + ahead;
+                            let mut seqs = Vec::new();
+                            for g in gaps {
+                                seqs.push(seq);
+                                seq += g;
+                            }
+                            let targets = seqs
+                                .iter()
+                                .map(|&sequence| crate::sensor::RoiTarget {
+                                    sequence,
+                                    rect: PixelRect::new(x, 0, 10, 10),
+                                })
+                                .collect();
+                            s.apply(&RoiSchedule { plan_id, source_sequence: source, targets }, next);
+                            if let Some(&first) = seqs.first() {
+                                pending.retain(|&k, _| k < first);
+                                for q in seqs {
+                                    if q < next {
+                                        late += 1;
+                                    } else {
+                                        pending.insert(q, (x, plan_id, source));
+                                    }
+                                }
+                                if held.is_none() && pending.is_empty() {
+                                    held = Some((default.x, 0, 0));
+                                }
+                            }
+                        }
+                        Step::Frame { skip } => {
+                            let seq = next + skip;
+                            next = seq + 1;
+                            let a = s.take(seq);
+                            let earlier: Vec<u64> = pending.range(..seq).map(|(&k, _)| k).collect();
+                            late += earlier.len() as u64;
+                            for k in earlier {
+                                pending.remove(&k);
+                            }
+                            let named = pending.remove(&seq);
+                            if named.is_some() {
+                                held = named;
+                            }
+                            match (named, held) {
+                                (Some((x, id, src)), _) => {
+                                    prop_assert_eq!((a.rect.x, a.plan_id, a.source, a.flags), (x, id, src, 0));
+                                }
+                                (None, Some((x, id, src))) => {
+                                    prop_assert_eq!((a.rect.x, a.plan_id, a.source, a.flags), (x, id, src, flags::ROI_HELD));
+                                }
+                                (None, None) => {
+                                    prop_assert_eq!((a.rect, a.plan_id, a.flags), (default, 0, flags::ROI_DEFAULT));
+                                }
+                            }
+                        }
+                    }
+                    prop_assert_eq!(s.late_entries(), late);
+                }
+            }
+        }
+    }
 }

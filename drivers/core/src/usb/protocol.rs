@@ -975,4 +975,139 @@ mod tests {
         };
         assert_eq!(DeviceStatus::decode(&s.encode()).unwrap(), s);
     }
+
+    /// Properties of the bulk frame packet (a 64-byte header, then the payload) and of every
+    /// decoder, over generated packets and mutations of them.
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        /// Decodes a packet as the host reads one: header, then its payload.
+        fn decode_packet(p: &[u8], max_payload: usize) -> Result<FrameHeader, ProtocolError> {
+            let h = FrameHeader::decode(&p[..p.len().min(FrameHeader::LEN)], max_payload)?;
+            h.check_payload(&p[p.len().min(FrameHeader::LEN)..])?;
+            Ok(h)
+        }
+
+        /// A valid frame: any header fields, a payload of exactly the size they announce.
+        fn frame() -> impl Strategy<Value = (FrameHeader, Vec<u8>)> {
+            let stream = prop_oneof![Just(StreamKind::Ffov), Just(StreamKind::Roi)];
+            let format = prop_oneof![Just(PixelFormat::Rgb24), Just(PixelFormat::Grey8)];
+            let window = (any::<u16>(), any::<u16>(), any::<u16>(), any::<u16>());
+            let ids = (any::<u16>(), any::<u64>(), any::<u64>(), any::<u64>());
+            (stream, format, 1u16..=20, 1u16..=12, 0u32..=5, window, ids).prop_flat_map(
+                |(stream, format, width, height, pad, (x, y, w, h), (flags, seq, ts, plan))| {
+                    let stride = u32::from(width) * format.bytes_per_pixel() + pad;
+                    let len = stride as usize * usize::from(height);
+                    proptest::collection::vec(any::<u8>(), len).prop_map(move |payload| {
+                        let header = FrameHeader {
+                            stream,
+                            format,
+                            flags,
+                            payload_len: payload.len() as u32,
+                            sequence: seq,
+                            timestamp_ns: ts,
+                            window: PixelRect::new(
+                                u32::from(x),
+                                u32::from(y),
+                                u32::from(w),
+                                u32::from(h),
+                            ),
+                            width,
+                            height,
+                            stride,
+                            plan_id: plan,
+                            payload_crc32: crc32fast::hash(&payload),
+                        };
+                        (header, payload)
+                    })
+                },
+            )
+        }
+
+        fn packet(h: &FrameHeader, payload: &[u8]) -> Vec<u8> {
+            let mut p = h.encode().unwrap().to_vec();
+            p.extend_from_slice(payload);
+            p
+        }
+
+        proptest! {
+            #[test]
+            fn every_valid_packet_round_trips((h, payload) in frame()) {
+                prop_assert_eq!(decode_packet(&packet(&h, &payload), 1 << 20).unwrap(), h);
+            }
+
+            #[test]
+            fn every_single_bit_flip_is_rejected((h, payload) in frame(), bit in any::<prop::sample::Index>()) {
+                let mut p = packet(&h, &payload);
+                let bit = bit.index(p.len() * 8);
+                p[bit / 8] ^= 1 << (bit % 8);
+                prop_assert!(decode_packet(&p, 1 << 20).is_err(), "bit {} accepted", bit);
+            }
+
+            #[test]
+            fn every_length_change_is_rejected(
+                (h, payload) in frame(),
+                cut in any::<prop::sample::Index>(),
+                extra in proptest::collection::vec(any::<u8>(), 1..16),
+            ) {
+                let p = packet(&h, &payload);
+                let n = cut.index(p.len());
+                prop_assert!(decode_packet(&p[..n], 1 << 20).is_err(), "{} of {} bytes accepted", n, p.len());
+                let mut longer = p.clone();
+                longer.extend_from_slice(&extra);
+                prop_assert!(decode_packet(&longer, 1 << 20).is_err());
+                // A payload_len field that disagrees with the bytes, even with a fresh header CRC.
+                let mut lied = h;
+                lied.payload_len += extra.len() as u32;
+                prop_assert!(decode_packet(&packet(&lied, &payload), 1 << 20).is_err());
+            }
+
+            #[test]
+            fn every_valid_plan_round_trips_and_every_truncation_is_rejected(
+                plan_id in 1u64..,
+                source in any::<u64>(),
+                first in 0u64..(1 << 62),
+                steps in proptest::collection::vec((1u32..1000, any::<[u16; 4]>()), 0..=PlanMessage::MAX_ENTRIES),
+                cut in any::<prop::sample::Index>(),
+            ) {
+                let mut sequence = first;
+                let targets = steps
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (step, r))| {
+                        if i > 0 {
+                            sequence += u64::from(*step);
+                        }
+                        let rect = PixelRect::new(r[0].into(), r[1].into(), r[2].into(), r[3].into());
+                        RoiTarget { sequence, rect }
+                    })
+                    .collect();
+                let plan = PlanMessage { plan_id, source_sequence: source, targets };
+                let mut b = vec![0u8; plan.encoded_len()];
+                prop_assert_eq!(plan.encode_into(&mut b).unwrap(), b.len());
+                prop_assert_eq!(&PlanMessage::decode(&b).unwrap(), &plan);
+                let n = cut.index(b.len());
+                prop_assert!(PlanMessage::decode(&b[..n]).is_err(), "{} of {} bytes accepted", n, b.len());
+            }
+
+            #[test]
+            fn no_decoder_panics_on_any_bytes(
+                mut b in proptest::collection::vec(any::<u8>(), 0..160),
+                magic in 0usize..6,
+            ) {
+                // Most inputs start with a real magic and version, so decoding gets past them.
+                let magics = [FrameHeader::MAGIC, PlanMessage::MAGIC, DeviceInfo::MAGIC, StreamSetup::MAGIC, DeviceStatus::MAGIC];
+                if let Some(m) = magics.get(magic) && b.len() >= 6 {
+                    b[..4].copy_from_slice(&m.to_le_bytes());
+                    b[4..6].copy_from_slice(&PROTOCOL_VERSION.to_le_bytes());
+                }
+                let _ = decode_packet(&b, 1 << 16);
+                let _ = PlanMessage::decode(&b);
+                let _ = DeviceInfo::decode(&b);
+                let _ = StreamSetup::decode(&b);
+                let _ = DeviceStatus::decode(&b);
+            }
+        }
+    }
 }
