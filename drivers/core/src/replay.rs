@@ -108,7 +108,9 @@ impl Y4mHeader {
         }
         let (mut width, mut height, mut fps, mut chroma) = (None, None, None, Chroma::C420);
         for tag in parts.filter(|p| !p.is_empty()) {
-            let (key, value) = tag.split_at(1);
+            // A tag is one ASCII letter and its value; anything else is not a tag this reader
+            // knows (a damaged header must not split a character).
+            let Some((key, value)) = tag.split_at_checked(1) else { continue };
             match key {
                 "W" => width = value.parse::<u32>().ok(),
                 "H" => height = value.parse::<u32>().ok(),
@@ -138,7 +140,10 @@ impl Y4mHeader {
             }
         }
         match (width, height) {
-            (Some(w), Some(h)) if w > 0 && h > 0 => Ok(Self { width: w, height: h, fps, chroma }),
+            (Some(w), Some(h)) if w > 0 && h > 0 => {
+                crate::soft::check_size("Y4M", w, h).map_err(|e| e.to_string())?;
+                Ok(Self { width: w, height: h, fps, chroma })
+            }
             _ => Err("Y4M header without valid W and H".into()),
         }
     }
@@ -181,6 +186,8 @@ pub fn decode_image(
         let mut decoder = png::Decoder::new(std::io::Cursor::new(&bytes));
         decoder.set_transformations(png::Transformations::normalize_to_color8());
         let mut reader = decoder.read_info().map_err(|e| damaged(e.to_string()))?;
+        let (w, h) = (reader.info().width, reader.info().height);
+        crate::soft::check_size("PNG", w, h).map_err(|e| damaged(e.to_string()))?;
         let size = reader.output_buffer_size().ok_or_else(|| damaged("image too large".into()))?;
         scratch.resize(size, 0);
         let frame = reader.next_frame(scratch).map_err(|e| damaged(e.to_string()))?;
@@ -429,6 +436,38 @@ impl FrameSource for ReplaySource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn damaged_y4m_headers_are_refused_without_panicking() {
+        // Found by scripts/fuzz.sh (replay_y4m): a tag starting with a two-byte character.
+        let found = "YUV4MPEG2 44@2H 2 \u{406}pegp A1:1 C420jpeg";
+        assert!(Y4mHeader::parse(found).is_err());
+        let h = Y4mHeader::parse("YUV4MPEG2 W4 H2 \u{406}x C420jpeg").unwrap();
+        assert_eq!((h.width, h.height), (4, 2));
+        // A size no sensor has is refused before a frame buffer is allocated for it.
+        let e = Y4mHeader::parse("YUV4MPEG2 W100000 H2").unwrap_err();
+        assert!(e.contains("larger than the largest sensor"), "{e}");
+    }
+
+    #[test]
+    fn a_png_announcing_gigapixels_is_refused_before_allocating() {
+        // Found by scripts/fuzz.sh (replay_image): an IHDR of 240 x 4278190088 made the decoder's
+        // buffer a 3 TB allocation (an abort, not an error). The fuzzed file's chunk CRCs were
+        // wrong (the png crate skips them when fuzzing); this is the same header with right ones.
+        const FOUND: &[u8] = &[
+            0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0x00, 0x00, 0x00, 0x0d, 0x49, 0x48,
+            0x44, 0x52, 0x00, 0x00, 0x00, 0xf0, 0xff, 0x00, 0x00, 0x08, 0x08, 0x02, 0x00, 0x00,
+            0x00, 0x01, 0xb9, 0xe9, 0xfa, 0x00, 0x00, 0x00, 0x0b, 0x49, 0x44, 0x41, 0x54, 0x78,
+            0x9c, 0x63, 0x60, 0x40, 0x05, 0x00, 0x00, 0x10, 0x00, 0x01, 0x39, 0xbd, 0x8f, 0x65,
+            0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4e, 0x44, 0xae, 0x42, 0x60, 0x82,
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("0000.png");
+        std::fs::write(&path, FOUND).unwrap();
+        let mut store = FrameStore::new(crate::PixelFormat::Rgb24);
+        let e = decode_image(&path, &mut store, &mut Vec::new()).unwrap_err();
+        assert!(e.to_string().contains("larger than the largest sensor"), "{e}");
+    }
 
     #[test]
     fn y4m_headers_parse() {

@@ -154,6 +154,20 @@ pub enum ConvertError {
         /// The decoder's message.
         message: String,
     },
+    /// The frame is larger than any sensor fovea serves (checked before allocating for it).
+    #[error(
+        "{what} frame is {width}x{height}, larger than the largest sensor ({}x{})",
+        fovea_scene::MAX_SENSOR_WIDTH,
+        fovea_scene::MAX_SENSOR_HEIGHT
+    )]
+    TooLarge {
+        /// Which decoder.
+        what: &'static str,
+        /// Frame width.
+        width: u32,
+        /// Frame height.
+        height: u32,
+    },
     /// The frame's size differs from the stream's.
     #[error("frame is {got_w}x{got_h}, the stream is {want_w}x{want_h}")]
     Size {
@@ -166,6 +180,18 @@ pub enum ConvertError {
         /// Stream height.
         want_h: u32,
     },
+}
+
+/// Refuses a frame larger than the largest sensor before anything is allocated for it (a
+/// damaged header can announce gigapixels).
+///
+/// # Errors
+/// [`ConvertError::TooLarge`].
+pub fn check_size(what: &'static str, width: u32, height: u32) -> Result<(), ConvertError> {
+    if width > fovea_scene::MAX_SENSOR_WIDTH || height > fovea_scene::MAX_SENSOR_HEIGHT {
+        return Err(ConvertError::TooLarge { what, width, height });
+    }
+    Ok(())
 }
 
 /// One full-resolution frame, packed (stride = width × bytes per pixel), owned by the driver
@@ -344,6 +370,7 @@ impl FrameStore {
             message: "no frame header".into(),
         })?;
         let (w, h) = (u32::from(info.width), u32::from(info.height));
+        check_size("JPEG", w, h)?;
         if let Some((want_w, want_h)) = expect
             && (w, h) != (want_w, want_h)
         {

@@ -20,7 +20,7 @@
 mod convert;
 mod schedule;
 
-pub use convert::{Chroma, ConvertError, FrameStore, SourceFormat};
+pub use convert::{Chroma, ConvertError, FrameStore, SourceFormat, check_size};
 pub use schedule::RoiScheduler;
 
 use fast_image_resize as fir;
