@@ -151,5 +151,11 @@ fn a_second_publisher_is_refused() {
     let b = Shm::new("b", &cfg).unwrap();
     let _first = a.frame_publisher(&cam, Topic::Roi, Qos::frames(2), 64).unwrap();
     let second = b.frame_publisher(&cam, Topic::Roi, Qos::frames(2), 64);
-    assert!(matches!(second, Err(ShmError::Port { .. })), "{second:?}");
+    // Named as what it is: another daemon serves this camera.
+    match second {
+        Err(e @ ShmError::AlreadyServed { .. }) => {
+            assert!(e.to_string().contains("another fovead serves camera \"cam2\""), "{e}");
+        }
+        other => panic!("expected AlreadyServed, got {other:?}"),
+    }
 }
