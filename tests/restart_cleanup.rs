@@ -2,7 +2,8 @@
 //! start removes them (dead-node cleanup) and serves again, and a client that kept its
 //! subscription across the crash receives the new daemon's frames. Also crowded services: idle
 //! clients holding every subscriber slot, and a second daemon on the same camera, are named as
-//! such, and the operator still gets the daemon's statistics.
+//! such, and the operator still gets the daemon's statistics; a client killed while attached
+//! is removed by the running daemon.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
 
 use std::time::{Duration, Instant};
@@ -110,4 +111,55 @@ fn full_services_and_a_second_daemon_are_named_and_the_operator_still_gets_stati
 
     let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");
+}
+
+#[test]
+fn the_running_daemon_removes_a_client_killed_while_attached() {
+    let domain = Domain::new();
+    let config = domain.daemon_config(DEFAULT_BODY);
+    let mut daemon = Daemon::spawn(&config, &[]);
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+
+    // Made before the client dies: creating a node also removes dead ones (iceoryx2), and this
+    // test is about the daemon doing it with nobody else starting.
+    let shm = Shm::new("observer", &domain.shm_config()).unwrap();
+    // A client process attached to every stream, then killed.
+    let mut client = std::process::Command::new(fovea_system_tests::bin("fovea"))
+        .args(["record", "--frames", "100000", "--out"])
+        .arg(domain.dir.path().join("rec"))
+        .env("FOVEA_IOX2_CONFIG", &domain.iceoryx2_config)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Attached once it writes frames.
+    let rec = domain.dir.path().join("rec");
+    let start = Instant::now();
+    let writing = || std::fs::read_dir(&rec).map(|d| d.count() > 1).unwrap_or(false);
+    while !writing() && start.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(writing(), "fovea record wrote nothing in 30 s");
+    client.kill().unwrap();
+    client.wait().unwrap();
+    let dead = || {
+        list_services(shm.config())
+            .unwrap()
+            .iter()
+            .flat_map(|s| s.nodes.clone())
+            .filter(|n| n.liveness == Liveness::Dead)
+            .count()
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(dead() > 0, "the killed client left no dead node");
+
+    // The sweep runs every 5 s: gone within 8 s, with nobody else starting a node.
+    let start = Instant::now();
+    while dead() > 0 && start.elapsed() < Duration::from_secs(8) {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert_eq!(dead(), 0, "dead nodes still there after {:?}", start.elapsed());
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+    assert!(log.contains("cleaned up dead iceoryx2 nodes"), "{log}");
 }

@@ -42,6 +42,9 @@ use crate::inference::InferenceStage;
 use crate::policy::{PolicyStage, SceneOracle};
 use crate::shared::{Shared, Stage};
 
+/// How often the supervisor removes the nodes of processes that died attached.
+const DEAD_NODE_SWEEP: Duration = Duration::from_secs(5);
+
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
@@ -543,7 +546,8 @@ pub fn run_with(
         None => None,
     };
 
-    let result = supervise(config, &shm_config, &shared, notifier.as_mut(), &shutdown, started);
+    let result =
+        supervise(config, &shm_config, &iox_config, &shared, notifier.as_mut(), &shutdown, started);
 
     shutdown.request();
     notifier.stopping();
@@ -563,10 +567,12 @@ pub fn run_with(
     result
 }
 
-/// The supervisor loop: readiness, stats, status and watchdog, until shutdown or a fatal error.
+/// The supervisor loop: readiness, stats, status, watchdog and the dead-node sweep, until
+/// shutdown or a fatal error.
 fn supervise(
     config: &DaemonConfig,
     shm_config: &ShmConfig,
+    iox_config: &fovea_shm::admin::Config,
     shared: &Shared,
     notifier: &mut dyn Notifier,
     shutdown: &Shutdown,
@@ -589,9 +595,20 @@ fn supervise(
     let mut rates = supervisor::RateState::default();
     let mut scratch = Vec::with_capacity(4096);
     let mut was_hung = false;
+    let mut next_sweep = started + DEAD_NODE_SWEEP.as_nanos() as u64;
     while !shutdown.is_requested() {
         std::thread::sleep(tick);
         let now = monotonic_ns();
+        if now >= next_sweep {
+            // Clients killed while attached keep their subscriber slots (and the frames they
+            // held) until someone removes their nodes: the daemon does, every few seconds.
+            next_sweep = now + DEAD_NODE_SWEEP.as_nanos() as u64;
+            match fovea_shm::admin::cleanup_dead_nodes(iox_config) {
+                Ok(0) => {}
+                Ok(removed) => tracing::info!(removed, "cleaned up dead iceoryx2 nodes"),
+                Err(e) => tracing::warn!(error = %e, "dead-node sweep failed"),
+            }
+        }
         if shared.fatal().is_some() {
             return Ok(()); // reported by the caller
         }

@@ -4,7 +4,10 @@ use iceoryx2::node::NodeView as _;
 use iceoryx2::prelude::*;
 
 use crate::error::ShmError;
+
 use crate::services::{Topic, parse_service_name};
+/// The loaded iceoryx2 configuration ([`crate::ShmConfig::load`]) that housekeeping works on.
+pub use iceoryx2::config::Config;
 
 /// Removes the shared-memory resources of every node whose process died without cleaning up
 /// (SIGKILL, power loss). Returns how many nodes were removed.
