@@ -23,8 +23,45 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     let roi = shm.frame_subscriber(&CameraName::new("mock0").unwrap(), Topic::Roi).unwrap();
     assert!(roi.next(Duration::from_secs(5)).unwrap().is_some());
 
+    // An operator watching: fovea stat must say within a second that the daemon is gone, and
+    // that it restarted when it comes back.
+    let mut stat = std::process::Command::new(fovea_system_tests::bin("fovea"))
+        .args(["stat", "--json", "--interval", "0.5", "--duration", "60"])
+        .env("FOVEA_IOX2_CONFIG", &domain.iceoryx2_config)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let (tx, reports) = std::sync::mpsc::channel::<(Instant, serde_json::Value)>();
+    let out = stat.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        use std::io::BufRead as _;
+        for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str(&line)
+                && tx.send((Instant::now(), v)).is_err()
+            {
+                break;
+            }
+        }
+    });
+    let next_report = |what: &str, until: Instant| loop {
+        let left = until.saturating_duration_since(Instant::now());
+        match reports.recv_timeout(left) {
+            Ok((at, v)) if v["presence"] == what => break (at, v),
+            Ok(_) => {}
+            Err(_) => panic!("fovea stat reported no {what:?}"),
+        }
+    };
+    next_report("running", Instant::now() + Duration::from_secs(10));
+
     first.signal("KILL");
+    let killed = Instant::now();
     first.wait(Duration::from_secs(5));
+    let (at, gone) = next_report("gone", killed + Duration::from_secs(5));
+    let after = at.duration_since(killed);
+    eprintln!("fovea stat reported the daemon gone {after:?} after SIGKILL");
+    assert!(after < Duration::from_secs(2), "daemon gone reported after {after:?}");
+    assert_eq!(gone["daemon"]["state"], "gone", "{gone}");
     // The dead daemon's nodes are still registered.
     std::thread::sleep(Duration::from_millis(200));
     let dead = list_services(shm.config())
@@ -40,6 +77,10 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     second.wait_for("ready: first frame published", Duration::from_secs(30));
     let log = second.log();
     assert!(log.contains("cleaned up dead iceoryx2 nodes"), "{log}");
+    let (_, back) = next_report("restarted", Instant::now() + Duration::from_secs(10));
+    assert_eq!(back["restarts"], 1, "{back}");
+    stat.kill().ok();
+    stat.wait().ok();
 
     // The subscription made before the crash now delivers the new daemon's frames.
     let start = Instant::now();

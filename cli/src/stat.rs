@@ -71,7 +71,61 @@ struct Report {
     streams: Vec<StreamReport>,
     /// Where the latest ROI frame was cropped (`hardware`, `software`; `None`: not said).
     roi_crop: Option<&'static str>,
+    /// Whether the daemon's process lives: `running`, `gone` (it died or stopped; the numbers
+    /// below are its last), `restarted` (a new process since the last report).
+    presence: &'static str,
+    /// Daemon processes seen to start after the first, since this client started.
+    restarts: u64,
     daemon: Option<DaemonReport>,
+}
+
+/// The daemon's process as this client last saw it, checked every [`PRESENCE_EVERY`].
+#[derive(Debug, Default)]
+struct Presence {
+    pid: Option<i32>,
+    gone: bool,
+    restarts: u64,
+    /// A restart not yet reported.
+    restarted: bool,
+}
+
+const PRESENCE_EVERY: Duration = Duration::from_millis(200);
+
+impl Presence {
+    /// Looks at the daemon's node; true when what is known changed (gone, back, restarted).
+    fn check(&mut self, shm: &Shm, camera: &CameraName) -> bool {
+        use fovea_shm::admin::{Liveness, daemon_node};
+        let Ok(node) = daemon_node(shm.config(), camera) else { return false };
+        match node {
+            Some(n) if n.liveness == Liveness::Alive => {
+                let restarted = self.pid.is_some() && n.pid != self.pid;
+                let changed = self.gone || restarted;
+                if restarted {
+                    self.restarts += 1;
+                    self.restarted = true;
+                }
+                self.pid = n.pid;
+                self.gone = false;
+                changed
+            }
+            // Dead (killed: its node is still there) or removed (stopped).
+            _ => {
+                let changed = !self.gone;
+                self.gone = true;
+                changed
+            }
+        }
+    }
+
+    fn name(&mut self) -> &'static str {
+        if self.gone {
+            "gone"
+        } else if std::mem::take(&mut self.restarted) {
+            "restarted"
+        } else {
+            "running"
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -165,6 +219,9 @@ pub fn run(
     let mut daemon: Option<Stats> = None;
     let mut roi_crop = None;
     let mut window_start = Instant::now();
+    let mut presence = Presence::default();
+    presence.check(shm, camera);
+    let mut next_presence = Instant::now() + PRESENCE_EVERY;
     // What to wait on: the stats, then each stream that is open (index into `subs`).
     let mut sources: Vec<&dyn Listens> = vec![&stats];
     let open: Vec<usize> = (0..2).filter(|&i| subs[i].is_some()).collect();
@@ -192,7 +249,13 @@ pub fn run(
             daemon = Some(s);
         }
         let done = stopped(stop) || duration.is_some_and(|d| start.elapsed() >= d);
-        if window_start.elapsed() >= interval || done {
+        // A daemon that died (or came back) is reported at once, not at the next interval.
+        let mut changed = false;
+        if Instant::now() >= next_presence {
+            next_presence = Instant::now() + PRESENCE_EVERY;
+            changed = presence.check(shm, camera);
+        }
+        if window_start.elapsed() >= interval || done || changed {
             let secs = window_start.elapsed().as_secs_f64().max(1e-9);
             window_start = Instant::now();
             let r = Report {
@@ -206,8 +269,10 @@ pub fn run(
                     .map(|((name, w), _)| report(name, w, secs))
                     .collect(),
                 roi_crop,
+                restarts: presence.restarts,
+                presence: presence.name(),
                 daemon: daemon.map(|s| DaemonReport {
-                    state: state_name(s.state),
+                    state: if presence.gone { "gone" } else { state_name(s.state) },
                     driver: s.driver_name(),
                     device_format: s.device_format_name(),
                     last_sequence: s.last_sequence,
@@ -240,7 +305,17 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} ms"));
-    println!("{} @ {:.1} s", r.camera, r.elapsed_s);
+    match r.presence {
+        "gone" => println!(
+            "{} @ {:.1} s: DAEMON GONE (its process died or stopped; its last numbers below)",
+            r.camera, r.elapsed_s
+        ),
+        "restarted" => println!(
+            "{} @ {:.1} s: daemon RESTARTED ({} restart(s) seen)",
+            r.camera, r.elapsed_s, r.restarts
+        ),
+        _ => println!("{} @ {:.1} s", r.camera, r.elapsed_s),
+    }
     println!(
         "  {:<6} {:>7} {:>8} {:>7} {:>12} {:>12} {:>16}",
         "stream", "fps", "frames", "drops", "latency p50", "latency p99", "control delay"

@@ -578,7 +578,7 @@ fn supervise(
     shutdown: &Shutdown,
     started: u64,
 ) -> Result<(), DaemonError> {
-    let shm = Shm::new("fovead_stats", shm_config)?;
+    let shm = Shm::new(fovea_shm::admin::DAEMON_STATS_NODE, shm_config)?;
     let stats_pub = shm.stats_publisher(&config.camera, Qos::stats(config.max_subscribers))?;
     let watchdog_every = notifier.watchdog_timeout().map(|t| t / 2);
     match watchdog_every {

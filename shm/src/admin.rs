@@ -5,7 +5,11 @@ use iceoryx2::prelude::*;
 
 use crate::error::ShmError;
 
-use crate::services::{Topic, parse_service_name};
+use crate::services::{CameraName, Topic, parse_service_name, service_name};
+
+/// Name of the daemon's node that publishes `fovea/<camera>/stats`: clients find the daemon
+/// (its process and whether it lives) by it.
+pub const DAEMON_STATS_NODE: &str = "fovead_stats";
 /// The loaded iceoryx2 configuration ([`crate::ShmConfig::load`]) that housekeeping works on.
 pub use iceoryx2::config::Config;
 
@@ -124,4 +128,23 @@ fn node_info(state: &NodeState<ipc::Service>) -> NodeInfo {
         },
         None => NodeInfo { name: String::new(), pid: None, executable: String::new(), liveness },
     }
+}
+
+/// The daemon serving `camera` as its statistics service shows it: the node named
+/// [`DAEMON_STATS_NODE`] attached to `fovea/<camera>/stats`, a live one first. `None` when there
+/// is none (never started, or its node removed after it died). A daemon killed with SIGKILL
+/// shows as [`Liveness::Dead`] at once (iceoryx2's node monitoring).
+///
+/// # Errors
+/// [`ShmError::Transfer`] when the service directory cannot be read.
+pub fn daemon_node(config: &Config, camera: &CameraName) -> Result<Option<NodeInfo>, ShmError> {
+    let stats = service_name(camera, Topic::Stats);
+    let mut nodes: Vec<NodeInfo> = list_services(config)?
+        .into_iter()
+        .filter(|s| s.name == stats && s.pattern == "publish-subscribe")
+        .flat_map(|s| s.nodes)
+        .filter(|n| n.name == DAEMON_STATS_NODE)
+        .collect();
+    nodes.sort_by_key(|n| n.liveness != Liveness::Alive);
+    Ok(nodes.into_iter().next())
 }
