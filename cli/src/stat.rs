@@ -108,6 +108,8 @@ impl Presence {
                 self.gone = false;
                 changed
             }
+            // Not readable by this user: nothing known either way.
+            Some(n) if n.liveness == Liveness::Unknown => false,
             // Dead (killed: its node is still there) or removed (stopped).
             _ => {
                 let changed = !self.gone;
