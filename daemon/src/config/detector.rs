@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use super::raw::{RawDetector, RawTracker};
-use super::{ConfigError, resolve_path};
+use super::{ConfigError, in_int_range, resolve_path};
 
 /// Saliency detector settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,21 +36,9 @@ pub(super) fn detector(
             return Err(ConfigError::key(file, key, format!("must be in (0, 1], got {v}")));
         }
     }
-    if d.threads == 0 || d.threads > 64 {
-        return Err(ConfigError::key(
-            file,
-            "detector.threads",
-            format!("must be 1..=64, got {}", d.threads),
-        ));
-    }
-    let max = fovea_shm::MAX_DETECTIONS as u32;
-    if d.max_detections == 0 || d.max_detections > max {
-        return Err(ConfigError::key(
-            file,
-            "detector.max-detections",
-            format!("must be 1..={max}, got {}", d.max_detections),
-        ));
-    }
+    in_int_range(file, "detector.threads", d.threads, 1, 64, "")?;
+    let max = fovea_shm::MAX_DETECTIONS as u64;
+    in_int_range(file, "detector.max-detections", d.max_detections, 1, max, "")?;
     Ok(Some(DetectorSettings {
         model,
         config: fovea_perception::detector::DetectorConfig {

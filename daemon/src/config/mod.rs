@@ -239,6 +239,23 @@ fn duplicate_key(text: &str, e: &toml::de::Error) -> Option<String> {
     })
 }
 
+/// A whole number in `lo..=hi` (`unit` follows the range in the message, e.g. `" frames"`).
+fn in_int_range(
+    file: &str,
+    key: &str,
+    v: impl Into<u64>,
+    lo: u64,
+    hi: u64,
+    unit: &str,
+) -> Result<(), ConfigError> {
+    let v = v.into();
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::key(file, key, format!("must be {lo}..={hi}{unit}, got {v}")))
+    }
+}
+
 fn in_range(file: &str, key: &str, v: f64, lo_open: f64, hi: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > lo_open && v <= hi {
         Ok(())

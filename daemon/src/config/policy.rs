@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use super::raw::{Decode, Kind, RawPolicy};
 use super::sensor::DriverConfig;
-use super::{ConfigError, in_range, resolve_path};
+use super::{ConfigError, in_int_range, in_range, resolve_path};
 
 /// The policies.
 #[derive(Debug, Clone, PartialEq)]
@@ -151,21 +151,9 @@ pub(super) fn policy(
 
 /// T_o, T_p and T_a: plans must overlap and fit the plan message.
 fn receding_horizon(p: &RawPolicy, file: &str) -> Result<(), ConfigError> {
-    if p.history == 0 || p.history > 64 {
-        return Err(ConfigError::key(
-            file,
-            "policy.history",
-            format!("must be 1..=64 frames, got {}", p.history),
-        ));
-    }
-    let max_h = fovea_shm::MAX_PLAN_ENTRIES as u32;
-    if p.horizon == 0 || p.horizon > max_h {
-        return Err(ConfigError::key(
-            file,
-            "policy.horizon",
-            format!("must be 1..={max_h} frames, got {}", p.horizon),
-        ));
-    }
+    in_int_range(file, "policy.history", p.history, 1, 64, " frames")?;
+    let max_h = fovea_shm::MAX_PLAN_ENTRIES as u64;
+    in_int_range(file, "policy.horizon", p.horizon, 1, max_h, " frames")?;
     if p.replan_interval == 0 || p.replan_interval > p.horizon {
         return Err(ConfigError::key(
             file,

@@ -7,7 +7,7 @@ use fovea_drivers::PixelFormat;
 use fovea_scene::{MAX_SENSOR_HEIGHT, MAX_SENSOR_WIDTH, SceneConfig};
 
 use super::raw::{Driver, RawMock, RawReplay, RawSensor, RawV4l2};
-use super::{ConfigError, in_range, resolve_path};
+use super::{ConfigError, in_int_range, in_range, resolve_path};
 
 /// Which driver produces frames.
 #[derive(Debug, Clone, PartialEq)]
@@ -96,11 +96,8 @@ pub(super) fn sensor(s: &RawSensor, file: &str, base: &Path) -> Result<Sensor, C
 }
 
 fn timeout(file: &str, key: &str, ms: u64) -> Result<Duration, ConfigError> {
-    if (10..=60_000).contains(&ms) {
-        Ok(Duration::from_millis(ms))
-    } else {
-        Err(ConfigError::key(file, key, format!("must be 10..=60000 ms, got {ms}")))
-    }
+    in_int_range(file, key, ms, 10, 60_000, " ms")?;
+    Ok(Duration::from_millis(ms))
 }
 
 fn usb_id(file: &str, key: &str, v: u32) -> Result<u16, ConfigError> {
@@ -112,20 +109,8 @@ fn usb_id(file: &str, key: &str, v: u32) -> Result<u16, ConfigError> {
 fn size(s: &RawSensor, file: &str) -> Result<Option<(u32, u32)>, ConfigError> {
     match (s.width, s.height) {
         (Some(w), Some(h)) => {
-            if w == 0 || w > MAX_SENSOR_WIDTH {
-                return Err(ConfigError::key(
-                    file,
-                    "sensor.width",
-                    format!("must be 1..={MAX_SENSOR_WIDTH}, got {w}"),
-                ));
-            }
-            if h == 0 || h > MAX_SENSOR_HEIGHT {
-                return Err(ConfigError::key(
-                    file,
-                    "sensor.height",
-                    format!("must be 1..={MAX_SENSOR_HEIGHT}, got {h}"),
-                ));
-            }
+            in_int_range(file, "sensor.width", w, 1, MAX_SENSOR_WIDTH.into(), "")?;
+            in_int_range(file, "sensor.height", h, 1, MAX_SENSOR_HEIGHT.into(), "")?;
             Ok(Some((w, h)))
         }
         (None, None) => Ok(None),
@@ -162,13 +147,7 @@ fn mock(
 }
 
 fn v4l2(v: &RawV4l2, size: (u32, u32), file: &str) -> Result<DriverConfig, ConfigError> {
-    if !(2..=32).contains(&v.buffers) {
-        return Err(ConfigError::key(
-            file,
-            "sensor.v4l2.buffers",
-            format!("must be 2..=32, got {}", v.buffers),
-        ));
-    }
+    in_int_range(file, "sensor.v4l2.buffers", v.buffers, 2, 32, "")?;
     Ok(DriverConfig::V4l2 {
         device: v.device.clone(),
         size,

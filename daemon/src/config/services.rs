@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use super::raw::{LogFormatName, RawConfig};
-use super::{ConfigError, resolve_path};
+use super::{ConfigError, in_int_range, resolve_path};
 
 /// Log output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,13 +30,7 @@ pub(super) struct Services {
 
 pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Services, ConfigError> {
     let sv = &raw.services;
-    if sv.max_subscribers == 0 || sv.max_subscribers > 64 {
-        return Err(ConfigError::key(
-            file,
-            "services.max-subscribers",
-            format!("must be 1..=64, got {}", sv.max_subscribers),
-        ));
-    }
+    in_int_range(file, "services.max-subscribers", sv.max_subscribers, 1, 64, "")?;
     let iceoryx2_config = sv.iceoryx2_config.as_ref().map(|p| resolve_path(base, p));
     if let Some(p) = &iceoryx2_config
         && !p.is_file()
@@ -47,13 +41,7 @@ pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Servi
             format!("{} does not exist", p.display()),
         ));
     }
-    if !(100..=60_000).contains(&raw.stats.interval_ms) {
-        return Err(ConfigError::key(
-            file,
-            "stats.interval-ms",
-            format!("must be 100..=60000, got {}", raw.stats.interval_ms),
-        ));
-    }
+    in_int_range(file, "stats.interval-ms", raw.stats.interval_ms, 100, 60_000, "")?;
     let stage_timeout = stage_timeout(raw, file)?;
     if tracing_subscriber::EnvFilter::try_new(&raw.logging.level).is_err() {
         return Err(ConfigError::key(
@@ -80,13 +68,7 @@ pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Servi
 /// `watchdog.stage-timeout-ms`: longer than a healthy wait for a frame.
 fn stage_timeout(raw: &RawConfig, file: &str) -> Result<Duration, ConfigError> {
     let ms = raw.watchdog.stage_timeout_ms;
-    if !(100..=600_000).contains(&ms) {
-        return Err(ConfigError::key(
-            file,
-            "watchdog.stage-timeout-ms",
-            format!("must be 100..=600000, got {ms}"),
-        ));
-    }
+    in_int_range(file, "watchdog.stage-timeout-ms", ms, 100, 600_000, "")?;
     if ms <= raw.sensor.frame_timeout_ms {
         return Err(ConfigError::key(
             file,

@@ -4,7 +4,7 @@
 use fovea_drivers::{PixelFormat, StreamConfig};
 
 use super::raw::{Mode, RawStreams};
-use super::{ConfigError, in_range};
+use super::{ConfigError, in_int_range, in_range};
 
 /// Stream geometry as fractions, resolved against a sensor size by [`StreamsConfig::resolve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,13 +119,7 @@ pub(super) fn streams(
         Mode::Foveated => AcquisitionMode::Foveated,
         Mode::Spatial => AcquisitionMode::Spatial,
         Mode::Temporal => {
-            if !(1..=255).contains(&st.temporal_period) {
-                return Err(ConfigError::key(
-                    file,
-                    "streams.temporal-period",
-                    format!("must be 1..=255 frames, got {}", st.temporal_period),
-                ));
-            }
+            in_int_range(file, "streams.temporal-period", st.temporal_period, 1, 255, " frames")?;
             AcquisitionMode::Temporal { period: st.temporal_period }
         }
     };
