@@ -158,8 +158,18 @@ fn check_learned_features(
 /// fit together: what `fovead --check-config` runs. Returns one line per model.
 ///
 /// # Errors
-/// [`DaemonError::Model`] naming the key and the file.
-pub fn check_models(config: &DaemonConfig) -> Result<Vec<String>, DaemonError> {
+/// [`ConfigError`] of the configuration's file, naming the key and the model file.
+pub fn check_models(config: &DaemonConfig) -> Result<Vec<String>, ConfigError> {
+    load_models(config).map_err(|e| {
+        e.as_config_error(&config.source).unwrap_or_else(|| ConfigError {
+            file: config.source.clone(),
+            key: None,
+            reason: e.to_string(),
+        })
+    })
+}
+
+fn load_models(config: &DaemonConfig) -> Result<Vec<String>, DaemonError> {
     let mut lines = Vec::new();
     let detector = match &config.detector {
         Some(d) => {

@@ -45,11 +45,8 @@ fn main() -> ExitCode {
     let args = Args::parse();
     if let Some(path) = args.check_config {
         // The file, then every model it names, loaded as start-up loads them.
-        let checked = DaemonConfig::load(&path).and_then(|cfg| {
-            fovea_daemon::check_models(&cfg)
-                .map(|models| (cfg, models))
-                .map_err(|e| config_error(&e, &path.display().to_string()))
-        });
+        let checked = DaemonConfig::load(&path)
+            .and_then(|cfg| fovea_daemon::check_models(&cfg).map(|models| (cfg, models)));
         return match checked {
             Ok((cfg, models)) => {
                 println!("{}: OK: {}", path.display(), cfg.summary());
@@ -91,26 +88,20 @@ fn main() -> ExitCode {
         }
         // A model the configuration names is missing or wrong: a configuration error, exit 2
         // (the unit's RestartPreventExitStatus=2 then stops systemd restarting it).
-        Err(e) => match e.downcast_ref::<fovea_daemon::DaemonError>() {
-            Some(d) if d.as_config_error(&config.source).is_some() => {
-                report(&format!("invalid configuration: {}", config_error(d, &config.source)));
+        Err(e) => match e
+            .downcast_ref::<fovea_daemon::DaemonError>()
+            .and_then(|d| d.as_config_error(&config.source))
+        {
+            Some(bad) => {
+                report(&format!("invalid configuration: {bad}"));
                 ExitCode::from(2)
             }
-            _ => {
+            None => {
                 report(&format!("{e:#}"));
                 ExitCode::FAILURE
             }
         },
     }
-}
-
-/// `e` as an error of the configuration file `file` (a model it names), or as it is.
-fn config_error(e: &fovea_daemon::DaemonError, file: &str) -> fovea_daemon::ConfigError {
-    e.as_config_error(file).unwrap_or_else(|| fovea_daemon::ConfigError {
-        file: file.to_owned(),
-        key: None,
-        reason: e.to_string(),
-    })
 }
 
 /// Prints why the daemon stopped, once: through the log when it shows errors (the journal
