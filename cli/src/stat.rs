@@ -224,20 +224,14 @@ pub fn run(
     let mut presence = Presence::default();
     presence.check(shm, camera);
     let mut next_presence = Instant::now() + PRESENCE_EVERY;
-    // What to wait on: the stats, then each stream that is open (index into `subs`).
+    // Woken by the stats or any open stream; every open stream is drained after each wake.
     let mut sources: Vec<&dyn Listens> = vec![&stats];
-    let open: Vec<usize> = (0..2).filter(|&i| subs[i].is_some()).collect();
-    for sub in subs.iter().flatten() {
-        sources.push(sub);
-    }
+    sources.extend(subs.iter().flatten().map(|s| s as &dyn Listens));
     loop {
-        let fired = wait_any(&sources, Duration::from_millis(100))?;
+        wait_any(&sources, Duration::from_millis(100))?;
         let now = now_ns();
-        for (k, &i) in open.iter().enumerate() {
-            let Some(sub) = &subs[i] else { continue };
-            if !fired[k + 1] {
-                continue;
-            }
+        for (i, sub) in subs.iter().enumerate() {
+            let Some(sub) = sub else { continue };
             while let Some(frame) = sub.try_next()? {
                 let h = frame.header();
                 if i == 1 {
