@@ -12,6 +12,16 @@ use fovea_shm::admin::{Liveness, list_services};
 use fovea_shm::{CameraName, Shm, ShmError, Topic};
 use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain};
 
+/// Nodes attached to this domain's services whose processes died.
+fn dead_nodes(shm: &Shm) -> usize {
+    list_services(shm.config())
+        .unwrap()
+        .iter()
+        .flat_map(|s| s.nodes.iter())
+        .filter(|n| n.liveness == Liveness::Dead)
+        .count()
+}
+
 #[test]
 fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     let domain = Domain::new();
@@ -64,13 +74,7 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     assert_eq!(gone["daemon"]["state"], "gone", "{gone}");
     // The dead daemon's nodes are still registered.
     std::thread::sleep(Duration::from_millis(200));
-    let dead = list_services(shm.config())
-        .unwrap()
-        .iter()
-        .flat_map(|s| s.nodes.clone())
-        .filter(|n| n.liveness == Liveness::Dead)
-        .count();
-    assert!(dead > 0, "expected dead nodes after SIGKILL");
+    assert!(dead_nodes(&shm) > 0, "expected dead nodes after SIGKILL");
     while roi.try_next().unwrap().is_some() {}
 
     let mut second = Daemon::spawn(&config, &[]);
@@ -183,14 +187,7 @@ fn the_running_daemon_removes_a_client_killed_while_attached() {
     assert!(writing(), "fovea record wrote nothing in 30 s");
     client.kill().unwrap();
     client.wait().unwrap();
-    let dead = || {
-        list_services(shm.config())
-            .unwrap()
-            .iter()
-            .flat_map(|s| s.nodes.clone())
-            .filter(|n| n.liveness == Liveness::Dead)
-            .count()
-    };
+    let dead = || dead_nodes(&shm);
     std::thread::sleep(Duration::from_millis(200));
     assert!(dead() > 0, "the killed client left no dead node");
 
