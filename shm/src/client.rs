@@ -20,7 +20,7 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::error::ShmError;
-use crate::services::{CameraName, Qos, Topic, service_name};
+use crate::services::{CameraName, Qos, Topic, parse_service_name, service_name};
 use crate::wire::{DetectionsMsg, FrameHeader, RoiPlan, Stats, TracksMsg};
 
 /// Where iceoryx2 keeps its resources.
@@ -480,8 +480,7 @@ fn port_err(service: &str, port: &'static str, e: impl core::fmt::Debug) -> ShmE
     if is_full(&reason) {
         ShmError::Full { service: service.to_owned() }
     } else if reason.contains("ExceedsMaxSupportedPublishers") {
-        // Service names are `fovea/<camera>/<topic>`.
-        let camera = service.split('/').nth(1).unwrap_or(service).to_owned();
+        let camera = parse_service_name(service).map_or_else(|| service.to_owned(), |(c, _)| c);
         ShmError::AlreadyServed { service: service.to_owned(), camera }
     } else {
         ShmError::Port { service: service.to_owned(), port, reason }
