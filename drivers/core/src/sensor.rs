@@ -349,6 +349,9 @@ pub struct SensorCounters {
     pub reconnects: u64,
     /// Schedules sent to the device.
     pub schedules: u64,
+    /// Plans that did not take effect: refused (invalid, or the device stalled or rejected
+    /// the request), or lost when re-sent after a reconnect.
+    pub plans_refused: u64,
 }
 
 /// A dual-stream foveated sensor.

@@ -5,7 +5,8 @@ use std::time::Duration;
 
 use fovea_drivers::usb::protocol::ProtocolError;
 use fovea_drivers::usb::{
-    DeviceSettings, Fault, MockHandle, MockUsbDevice, Pacing, UsbSensor, UsbSensorOptions,
+    DeviceSettings, Fault, FaultRates, MockHandle, MockUsbDevice, Pacing, UsbSensor,
+    UsbSensorOptions,
 };
 use fovea_drivers::{
     ErrorKind, FrameMeta, PixelFormat, PixelRect, RoiSchedule, RoiTarget, Sensor, SensorError,
@@ -249,4 +250,89 @@ fn unplug_replug_reconnects_with_a_sequence_gap_and_the_plan_restored() {
     assert_eq!((roi.window, roi.plan_id), (rect, 11), "the plan survived the replug");
     assert_eq!(sink.roi, expected_pixels(&roi));
     assert_eq!(sensor.counters().reconnects, 1);
+}
+
+/// Faults drawn by the device at configured rates: every frame that gets through is intact,
+/// the host counts exactly the faults the device injected, and a device unplugged by a draw
+/// comes back on its own after the configured time.
+#[test]
+fn drawn_faults_are_each_counted_once_by_the_host() {
+    let mut settings = DeviceSettings::new(SceneConfig::default());
+    settings.pacing = Pacing::FreeRunning;
+    let rates = FaultRates {
+        seed: 7,
+        timeout: 0.05,
+        truncated: 0.05,
+        corrupt_crc: 0.05,
+        wrong_magic: 0.05,
+        unplug: 0.01,
+        unplug_duration: Duration::from_millis(30),
+        stall: 0.3,
+        after_frames: 0,
+    };
+    let device = MockUsbDevice::with_faults(settings, rates).unwrap();
+    let handle = device.handle();
+    let options = UsbSensorOptions {
+        control_timeout: Duration::from_millis(200),
+        frame_timeout: Duration::from_millis(200),
+    };
+    let mut sensor = UsbSensor::open(device, options).unwrap();
+    sensor.configure(&config()).unwrap();
+    sensor.start().unwrap();
+    let mut sink = VecSink::default();
+    let (mut frames, mut refused, mut reconnect_failures) = (0u64, 0u64, 0u64);
+    let mut last_sequence = None;
+    for i in 0..1000u64 {
+        if i % 8 == 0 {
+            let plan = RoiSchedule {
+                plan_id: i + 1,
+                source_sequence: last_sequence.unwrap_or(0),
+                targets: vec![RoiTarget {
+                    sequence: last_sequence.map_or(0, |s| s + 1),
+                    rect: PixelRect::new(8, 8, 480, 270),
+                }],
+            };
+            if sensor.schedule(&plan).is_err() {
+                refused += 1;
+            }
+        }
+        match sensor.read_frame(&mut sink) {
+            Ok(meta) => {
+                frames += 1;
+                assert!(
+                    sink.get(meta.stream) == expected_pixels(&meta).as_slice(),
+                    "frame {} ({:?}) is damaged",
+                    meta.sequence,
+                    meta.stream
+                );
+                assert!(last_sequence.is_none_or(|s| meta.sequence >= s), "sequence went back");
+                last_sequence = Some(meta.sequence);
+            }
+            Err(e) if e.kind() == ErrorKind::Disconnected => {
+                // A stalled control request during the reconnect fails that attempt only.
+                while let Err(e) = sensor.reconnect() {
+                    if e.kind() != ErrorKind::Disconnected {
+                        reconnect_failures += 1;
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            }
+            Err(e) => assert!(matches!(e.kind(), ErrorKind::Timeout | ErrorKind::Protocol), "{e}"),
+        }
+    }
+    let injected = handle.injected();
+    let c = sensor.counters();
+    assert!(
+        injected.timeouts > 15 && injected.damaged() > 40 && injected.unplugs > 2,
+        "{injected}"
+    );
+    assert_eq!(c.timeouts, injected.timeouts, "{injected} vs {c:?}");
+    assert_eq!(c.corrupt, injected.damaged(), "{injected} vs {c:?}");
+    assert_eq!(c.reconnects, injected.unplugs, "{injected} vs {c:?}");
+    assert_eq!(c.frames, frames);
+    // Stalls are drawn for plan requests only: each is a refused plan, or a plan lost when it
+    // was re-sent after a reconnect.
+    assert!(refused > 0 && refused <= injected.stalls, "{refused} {injected}");
+    assert_eq!(c.plans_refused, injected.stalls, "{injected} vs {c:?}");
+    assert_eq!(reconnect_failures, 0);
 }

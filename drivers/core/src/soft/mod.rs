@@ -573,7 +573,10 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
 
     fn schedule(&mut self, plan: &RoiSchedule) -> Result<(), SensorError> {
         let cfg = self.config.ok_or(SensorError::NotConfigured)?;
-        validate_schedule(plan, &cfg, &self.info)?;
+        if let Err(e) = validate_schedule(plan, &cfg, &self.info) {
+            self.counters.plans_refused += 1;
+            return Err(e);
+        }
         // The ROI of the frame in the store is still open unless already written.
         let first_open = match (self.roi_pending, self.last_sequence) {
             (Some((seq, _, _)), _) => seq,

@@ -56,7 +56,9 @@ pub struct UsbSensor<T: UsbTransport> {
     sequence_offset: u64,
     /// Host CLOCK_MONOTONIC = device clock + `clock_offset_ns`.
     clock_offset_ns: i64,
-    last_ffov_sequence: Option<u64>,
+    /// The host sequence the next frame of the primary stream (the FFoV, or the ROI when
+    /// there is no FFoV) should have; a frame beyond it counts the ones in between as dropped.
+    next_primary: Option<u64>,
     last_sequence: Option<u64>,
     last_frame_ns: u64,
     reconnected: bool,
@@ -113,7 +115,7 @@ impl<T: UsbTransport> UsbSensor<T> {
             next_plan_slot: 0,
             sequence_offset: 0,
             clock_offset_ns: 0,
-            last_ffov_sequence: None,
+            next_primary: None,
             last_sequence: None,
             last_frame_ns: 0,
             reconnected: false,
@@ -324,8 +326,17 @@ impl<T: UsbTransport> Sensor for UsbSensor<T> {
         }
         let t = self.options.control_timeout;
         self.transport.control_out(control(Request::Start, false), &[], t)?;
-        self.sync_clock()?;
+        let status = self.sync_clock()?;
         self.streaming = true;
+        // Frames lost before the first one that arrives are drops too.
+        if let Some(cfg) = self.config.filter(|_| self.next_primary.is_none()) {
+            let first = if cfg.enabled(StreamKind::Ffov) {
+                status.next_sequence
+            } else {
+                status.next_sequence.next_multiple_of(u64::from(cfg.roi_period.max(1)))
+            };
+            self.next_primary = Some(first + self.sequence_offset);
+        }
         Ok(())
     }
 
@@ -337,13 +348,17 @@ impl<T: UsbTransport> Sensor for UsbSensor<T> {
     }
 
     fn schedule(&mut self, plan: &RoiSchedule) -> Result<(), SensorError> {
-        self.validate_schedule(plan)?;
-        self.plans[self.next_plan_slot] = (plan.plan_id, plan.source_sequence);
-        self.next_plan_slot = (self.next_plan_slot + 1) % PLAN_MEMORY;
-        self.last_schedule = Some(plan.clone());
-        self.send_schedule(plan)?;
-        self.counters.schedules += 1;
-        Ok(())
+        let result = self.validate_schedule(plan).and_then(|()| {
+            self.plans[self.next_plan_slot] = (plan.plan_id, plan.source_sequence);
+            self.next_plan_slot = (self.next_plan_slot + 1) % PLAN_MEMORY;
+            self.last_schedule = Some(plan.clone());
+            self.send_schedule(plan)
+        });
+        match result {
+            Ok(()) => self.counters.schedules += 1,
+            Err(_) => self.counters.plans_refused += 1,
+        }
+        result
     }
 
     fn read_frame(&mut self, sink: &mut dyn FrameSink) -> Result<FrameMeta, SensorError> {
@@ -412,10 +427,10 @@ impl<T: UsbTransport> Sensor for UsbSensor<T> {
             if cfg.enabled(StreamKind::Ffov) { StreamKind::Ffov } else { StreamKind::Roi };
         let step = if primary == StreamKind::Roi { u64::from(cfg.roi_period.max(1)) } else { 1 };
         if header.stream == primary {
-            if let Some(prev) = self.last_ffov_sequence {
-                self.counters.dropped += (sequence.saturating_sub(prev) / step).saturating_sub(1);
+            if let Some(next) = self.next_primary {
+                self.counters.dropped += sequence.saturating_sub(next) / step;
             }
-            self.last_ffov_sequence = Some(sequence);
+            self.next_primary = Some(sequence + step);
         }
         self.last_sequence = Some(sequence);
         let timestamp_ns =
@@ -477,6 +492,7 @@ impl<T: UsbTransport> Sensor for UsbSensor<T> {
                 Ok(()) => {}
                 Err(e) if e.kind() == ErrorKind::Disconnected => return Err(e),
                 Err(e) => {
+                    self.counters.plans_refused += 1;
                     tracing::warn!(error = %e, "could not restore the plan after reconnecting")
                 }
             }

@@ -4,13 +4,16 @@
 //! (short transfers end a read, zero-length packets after exact multiples of the packet size,
 //! bytes beyond the buffer stay queued). A cloned [`MockHandle`] lets a test inject faults and
 //! unplug/replug the device while a [`UsbSensor`](super::UsbSensor) owns the transport.
+//! [`FaultRates`] make the device inject faults on its own, drawn per frame from a seeded
+//! generator (the daemon's `[sensor.mock.faults]`); [`InjectedFaults`] counts every fault the
+//! device injected, queued or drawn.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use super::device::{DeviceCore, DeviceError, DeviceSettings, Poll, TransferKind};
-use super::protocol::{BULK_IN_EP, FrameHeader};
+use super::protocol::{BULK_IN_EP, FrameHeader, Request};
 use super::transport::{ControlSetup, UsbTransport};
 use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::error::{ErrorKind, UsbError};
@@ -42,6 +45,116 @@ pub enum Fault {
     StallControl,
 }
 
+/// Faults the device draws on its own, each an independent chance per frame (at most one
+/// per frame: the frame rates together must not exceed 1) or, for `stall`, per plan request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultRates {
+    /// Seed of the generator: the same seed draws the same faults for the same transfers.
+    pub seed: u64,
+    /// The frame's header read times out (the frame itself is served by the next read).
+    pub timeout: f64,
+    /// The frame's payload ends halfway (a short transfer).
+    pub truncated: f64,
+    /// One payload byte is flipped after the CRC was computed.
+    pub corrupt_crc: f64,
+    /// The frame header's magic is damaged.
+    pub wrong_magic: f64,
+    /// The device disappears before the frame, for `unplug_duration`, and comes back
+    /// unconfigured (the host must reconnect).
+    pub unplug: f64,
+    /// How long an unplug lasts.
+    pub unplug_duration: Duration,
+    /// A plan request is stalled (the plan does not reach the device).
+    pub stall: f64,
+    /// Faults start after this many frames (a sensor that goes bad while running).
+    pub after_frames: u64,
+}
+
+impl Default for FaultRates {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            timeout: 0.0,
+            truncated: 0.0,
+            corrupt_crc: 0.0,
+            wrong_magic: 0.0,
+            unplug: 0.0,
+            unplug_duration: Duration::from_millis(200),
+            stall: 0.0,
+            after_frames: 0,
+        }
+    }
+}
+
+impl FaultRates {
+    /// The chance that a frame gets one of the per-frame faults.
+    pub fn per_frame(&self) -> f64 {
+        self.timeout + self.truncated + self.corrupt_crc + self.wrong_magic + self.unplug
+    }
+
+    /// Whether any fault is drawn at all.
+    pub fn any(&self) -> bool {
+        self.per_frame() > 0.0 || self.stall > 0.0
+    }
+}
+
+/// Faults the device has injected since it was made (queued by a test or drawn).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct InjectedFaults {
+    /// Bulk reads answered with a timeout.
+    pub timeouts: u64,
+    /// Payloads cut short.
+    pub truncated: u64,
+    /// Payloads damaged after their CRC.
+    pub corrupt_crc: u64,
+    /// Headers with a damaged magic.
+    pub wrong_magic: u64,
+    /// Headers announcing an oversize payload.
+    pub oversize: u64,
+    /// Unplugs (drawn, or [`MockHandle::unplug`]).
+    pub unplugs: u64,
+    /// Stalled control requests.
+    pub stalls: u64,
+}
+
+impl InjectedFaults {
+    /// Damaged frames: each is one frame the host must discard.
+    pub fn damaged(&self) -> u64 {
+        self.truncated + self.corrupt_crc + self.wrong_magic + self.oversize
+    }
+}
+
+impl std::fmt::Display for InjectedFaults {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "timeouts={} truncated={} corrupt_crc={} wrong_magic={} oversize={} unplugs={} stalls={}",
+            self.timeouts,
+            self.truncated,
+            self.corrupt_crc,
+            self.wrong_magic,
+            self.oversize,
+            self.unplugs,
+            self.stalls
+        )
+    }
+}
+
+/// splitmix64: a small, seeded, reproducible generator (no cryptographic claims).
+#[derive(Debug, Clone)]
+struct Rng(u64);
+
+impl Rng {
+    fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 #[derive(Debug)]
 struct Shared {
     core: DeviceCore,
@@ -50,6 +163,98 @@ struct Shared {
     /// Incremented by every replug; an open handle from an older generation is dead.
     generation: u64,
     zlp_pending: bool,
+    rates: FaultRates,
+    rng: Rng,
+    /// The pending header transfer has had its fault drawn.
+    drawn: bool,
+    /// A drawn unplug ends at this CLOCK_MONOTONIC time.
+    replug_at: Option<u64>,
+    /// Frames whose header the device has begun to serve.
+    frames_begun: u64,
+    injected: InjectedFaults,
+}
+
+impl Shared {
+    fn replug(&mut self) {
+        self.plugged = true;
+        self.generation += 1;
+        self.core.reset();
+        self.zlp_pending = false;
+        self.drawn = false;
+        self.replug_at = None;
+    }
+
+    /// Ends a drawn unplug whose time is up.
+    fn replug_if_due(&mut self, now_ns: u64) {
+        if !self.plugged && self.replug_at.is_some_and(|t| now_ns >= t) {
+            self.replug();
+        }
+    }
+
+    /// Draws the fault of the frame whose header is about to be served: queues it, or, for a
+    /// timeout or an unplug, returns the error the read ends with.
+    fn draw_frame_fault(&mut self, now_ns: u64) -> Option<UsbError> {
+        if self.drawn {
+            return None;
+        }
+        self.drawn = true;
+        self.frames_begun += 1;
+        if self.rates.per_frame() <= 0.0 || self.frames_begun <= self.rates.after_frames {
+            return None;
+        }
+        let r = self.rng.next_f64();
+        let rates = self.rates;
+        let mut edge = rates.timeout;
+        if r < edge {
+            self.injected.timeouts += 1;
+            return Some(UsbError::new(ErrorKind::Timeout, "bulk read timed out (injected)"));
+        }
+        edge += rates.truncated;
+        if r < edge {
+            let h = self.core.pending();
+            let len = h.get(12..16).map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            self.faults.push_front(Fault::TruncatePayload { keep: len as usize / 2 });
+            return None;
+        }
+        edge += rates.corrupt_crc;
+        if r < edge {
+            self.faults.push_front(Fault::CorruptPayload);
+            return None;
+        }
+        edge += rates.wrong_magic;
+        if r < edge {
+            self.faults.push_front(Fault::CorruptHeaderMagic);
+            return None;
+        }
+        edge += rates.unplug;
+        if r < edge {
+            self.injected.unplugs += 1;
+            self.plugged = false;
+            self.replug_at = Some(now_ns + rates.unplug_duration.as_nanos() as u64);
+            return Some(UsbError::new(
+                ErrorKind::Disconnected,
+                "mock device unplugged (injected)",
+            ));
+        }
+        None
+    }
+
+    /// Whether this control request is stalled (queued, or drawn for a plan request).
+    fn stall(&mut self, request: u8) -> bool {
+        let queued = self.faults.front() == Some(&Fault::StallControl);
+        let drawn = !queued
+            && request == Request::SetPlan as u8
+            && self.rates.stall > 0.0
+            && self.frames_begun > self.rates.after_frames
+            && self.rng.next_f64() < self.rates.stall;
+        if queued {
+            self.faults.pop_front();
+        }
+        if queued || drawn {
+            self.injected.stalls += 1;
+        }
+        queued || drawn
+    }
 }
 
 /// Test-side control of a [`MockUsbDevice`].
@@ -77,16 +282,19 @@ impl MockHandle {
     pub fn unplug(&self) {
         let mut s = self.lock();
         s.plugged = false;
+        s.replug_at = None;
+        s.injected.unplugs += 1;
     }
 
     /// Plugs the device back in. It powers up fresh (not configured, sequence 0); the old
     /// handle stays dead until the host re-opens it.
     pub fn replug(&self) {
-        let mut s = self.lock();
-        s.plugged = true;
-        s.generation += 1;
-        s.core.reset();
-        s.zlp_pending = false;
+        self.lock().replug();
+    }
+
+    /// Every fault injected so far.
+    pub fn injected(&self) -> InjectedFaults {
+        self.lock().injected
     }
 
     /// Device counters.
@@ -108,6 +316,17 @@ impl MockUsbDevice {
     /// # Errors
     /// [`fovea_scene::SceneError`] when the scene settings are invalid.
     pub fn new(settings: DeviceSettings) -> Result<Self, fovea_scene::SceneError> {
+        Self::with_faults(settings, FaultRates::default())
+    }
+
+    /// A plugged-in device that also injects faults at `rates`.
+    ///
+    /// # Errors
+    /// [`fovea_scene::SceneError`] when the scene settings are invalid.
+    pub fn with_faults(
+        settings: DeviceSettings,
+        rates: FaultRates,
+    ) -> Result<Self, fovea_scene::SceneError> {
         let core = DeviceCore::new(settings)?;
         let shared = Arc::new(Mutex::new(Shared {
             core,
@@ -115,6 +334,12 @@ impl MockUsbDevice {
             plugged: true,
             generation: 0,
             zlp_pending: false,
+            rates,
+            rng: Rng(rates.seed),
+            drawn: false,
+            replug_at: None,
+            frames_begun: 0,
+            injected: InjectedFaults::default(),
         }));
         Ok(Self { shared, generation: 0 })
     }
@@ -125,19 +350,29 @@ impl MockUsbDevice {
     }
 
     fn lock(&self) -> Result<MutexGuard<'_, Shared>, UsbError> {
-        let s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        s.replug_if_due(monotonic_ns());
         if !s.plugged || s.generation != self.generation {
             return Err(UsbError::new(ErrorKind::Disconnected, "mock device is unplugged"));
         }
         Ok(s)
     }
 
-    fn stall_if_injected(s: &mut Shared) -> Result<(), UsbError> {
-        if s.faults.front() == Some(&Fault::StallControl) {
-            s.faults.pop_front();
+    fn stall_if_injected(s: &mut Shared, request: u8) -> Result<(), UsbError> {
+        if s.stall(request) {
             return Err(UsbError::new(ErrorKind::Protocol, "control request stalled (injected)"));
         }
         Ok(())
+    }
+}
+
+impl Drop for MockUsbDevice {
+    /// The device's own account of what it injected, for comparing with the host's counters.
+    fn drop(&mut self) {
+        let s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if s.rates.any() {
+            tracing::info!(injected = %s.injected, "mock device: faults injected");
+        }
     }
 }
 
@@ -153,7 +388,7 @@ impl UsbTransport for MockUsbDevice {
         _timeout: Duration,
     ) -> Result<usize, UsbError> {
         let mut s = self.lock()?;
-        Self::stall_if_injected(&mut s)?;
+        Self::stall_if_injected(&mut s, setup.request)?;
         s.core.control_in(setup.request, buf, monotonic_ns()).map_err(stall)
     }
 
@@ -164,7 +399,7 @@ impl UsbTransport for MockUsbDevice {
         _timeout: Duration,
     ) -> Result<usize, UsbError> {
         let mut s = self.lock()?;
-        Self::stall_if_injected(&mut s)?;
+        Self::stall_if_injected(&mut s, setup.request)?;
         s.core.control_out(setup.request, data, monotonic_ns()).map_err(stall)?;
         Ok(data.len())
     }
@@ -191,13 +426,22 @@ impl UsbTransport for MockUsbDevice {
                 }
                 if s.faults.front() == Some(&Fault::Timeout) {
                     s.faults.pop_front();
+                    s.injected.timeouts += 1;
                     return Err(UsbError::new(
                         ErrorKind::Timeout,
                         "bulk read timed out (injected)",
                     ));
                 }
-                match s.core.poll(monotonic_ns()) {
-                    Poll::Ready => return Ok(Self::serve(&mut s, buf)),
+                let now = monotonic_ns();
+                match s.core.poll(now) {
+                    Poll::Ready => {
+                        if s.core.current() == Some((TransferKind::Header, 0))
+                            && let Some(e) = s.draw_frame_fault(now)
+                        {
+                            return Err(e);
+                        }
+                        return Ok(Self::serve(&mut s, buf));
+                    }
                     Poll::WaitUntil(t) => t,
                     Poll::Idle => deadline,
                 }
@@ -211,7 +455,8 @@ impl UsbTransport for MockUsbDevice {
     }
 
     fn reopen(&mut self) -> Result<(), UsbError> {
-        let s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let mut s = self.shared.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        s.replug_if_due(monotonic_ns());
         if !s.plugged {
             return Err(UsbError::new(ErrorKind::Disconnected, "mock device is unplugged"));
         }
@@ -233,10 +478,12 @@ impl MockUsbDevice {
             match (kind, s.faults.front().copied()) {
                 (TransferKind::Header, Some(Fault::CorruptHeaderMagic)) => {
                     s.faults.pop_front();
+                    s.injected.wrong_magic += 1;
                     s.core.pending_mut()[0] ^= 0xff;
                 }
                 (TransferKind::Header, Some(Fault::OversizeHeader { len })) => {
                     s.faults.pop_front();
+                    s.injected.oversize += 1;
                     let h = s.core.pending_mut();
                     h[12..16].copy_from_slice(&len.to_le_bytes());
                     let crc = crc32fast::hash(&h[..60]);
@@ -244,12 +491,14 @@ impl MockUsbDevice {
                 }
                 (TransferKind::Payload, Some(Fault::CorruptPayload)) => {
                     s.faults.pop_front();
+                    s.injected.corrupt_crc += 1;
                     let p = s.core.pending_mut();
                     let mid = p.len() / 2;
                     p[mid] ^= 0x5a;
                 }
                 (TransferKind::Payload, Some(Fault::TruncatePayload { keep })) => {
                     s.faults.pop_front();
+                    s.injected.truncated += 1;
                     end_after = Some(keep);
                 }
                 _ => {}
@@ -262,6 +511,10 @@ impl MockUsbDevice {
         buf[..n].copy_from_slice(&pending[..n]);
         let short_end = end_after.is_some() && n == available;
         let complete = s.core.consume(n, short_end);
+        if complete && kind == TransferKind::Header {
+            // The next header is a new frame, with a fault of its own to draw.
+            s.drawn = false;
+        }
         // A transfer that ends exactly at the end of a full buffer, on a packet boundary, is
         // terminated by a zero-length packet that the next read sees.
         let total = match kind {

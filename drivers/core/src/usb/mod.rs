@@ -10,5 +10,5 @@ mod transport;
 
 pub use device::{DeviceCore, DeviceError, DeviceSettings, Pacing, Poll, TransferKind};
 pub use host::{UsbSensor, UsbSensorOptions};
-pub use mock::{Fault, MockHandle, MockUsbDevice};
+pub use mock::{Fault, FaultRates, InjectedFaults, MockHandle, MockUsbDevice};
 pub use transport::{ControlSetup, UsbTransport};
