@@ -37,7 +37,14 @@ fn python_subscriber_receives_frames_that_match_the_renderer() {
             .map(|l| serde_json::from_str(l).unwrap())
             .collect();
         assert_eq!(frames.len(), 8);
+        // The run id and the publish index read at their documented offsets: one run, and
+        // the frames numbered one after another unless the client fell behind.
+        let run = frames[0]["run_id"].as_u64().unwrap();
+        assert!(run > 1_700_000_000_000_000_000, "run_id is a CLOCK_REALTIME start: {run}");
+        let index: Vec<u64> = frames.iter().map(|f| f["publish_index"].as_u64().unwrap()).collect();
+        assert!(index[0] > 0 && index.windows(2).all(|w| w[1] > w[0]), "{index:?}");
         for f in &frames {
+            assert_eq!(f["run_id"].as_u64(), Some(run));
             assert_eq!((f["camera"].as_str(), f["stream"].as_u64()), (Some("mock0"), Some(code)));
             assert_eq!(f["pixel_format"], "RGB3");
             let r: Vec<u32> =

@@ -144,6 +144,10 @@ struct DaemonReport {
     timeouts: u64,
     reconnects: u64,
     plans: u64,
+    /// Plans the sensor refused.
+    plans_refused: u32,
+    /// The daemon run (its start time, CLOCK_REALTIME ns): a new value after every restart.
+    run_id: u64,
     publish_latency_p50_ms: f64,
     publish_latency_p99_ms: f64,
     detector_p50_ms: Option<f64>,
@@ -180,16 +184,6 @@ fn crop_path(flags: u32) -> Option<&'static str> {
         Some("software")
     } else {
         None
-    }
-}
-
-fn state_name(code: u32) -> &'static str {
-    match code {
-        0 => "starting",
-        1 => "streaming",
-        2 => "reconnecting",
-        3 => "stopping",
-        _ => "unknown",
     }
 }
 
@@ -268,7 +262,11 @@ pub fn run(
                 restarts: presence.restarts,
                 presence: presence.name(),
                 daemon: daemon.map(|s| DaemonReport {
-                    state: if presence.gone { "gone" } else { state_name(s.state) },
+                    state: if presence.gone {
+                        "gone"
+                    } else {
+                        fovea_shm::wire::daemon_state::name(s.state)
+                    },
                     driver: s.driver_name(),
                     device_format: s.device_format_name(),
                     last_sequence: s.last_sequence,
@@ -278,6 +276,8 @@ pub fn run(
                     timeouts: s.timeouts,
                     reconnects: s.reconnects,
                     plans: s.plans,
+                    plans_refused: s.plans_refused,
+                    run_id: s.run_id,
                     publish_latency_p50_ms: s.publish_latency_p50_ns as f64 / 1e6,
                     publish_latency_p99_ms: s.publish_latency_p99_ns as f64 / 1e6,
                     detector_p50_ms: (s.detected_frames > 0)
@@ -334,7 +334,7 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
     }
     match &r.daemon {
         Some(d) => println!(
-            "  daemon: {} | driver {} format {} crop {} | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
+            "  daemon: {} | driver {} format {} crop {} | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} refused {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
             d.state,
             if d.driver.is_empty() { "?" } else { &d.driver },
             d.device_format.as_deref().unwrap_or("as streamed"),
@@ -345,6 +345,7 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
             d.timeouts,
             d.reconnects,
             d.plans,
+            d.plans_refused,
             d.publish_latency_p50_ms,
             d.publish_latency_p99_ms
         ),

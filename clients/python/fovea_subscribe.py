@@ -48,7 +48,9 @@ class FrameHeader(ctypes.Structure):
         ("driver_sequence", c_u64),
         ("flags", c_u32),
         ("reserved0", c_u32),
-        ("reserved", c_u64 * 6),
+        ("run_id", c_u64),
+        ("publish_index", c_u64),
+        ("reserved", c_u64 * 4),
     ]
 
     @staticmethod
@@ -108,6 +110,8 @@ def main() -> int:
                 "size": [h.width, h.height, h.stride],
                 "pixel_format": h.pixel_format.to_bytes(4, "little").decode(),
                 "plan_id": h.plan_id,
+                "run_id": h.run_id,
+                "publish_index": h.publish_index,
                 "bytes": len(pixels),
                 "crc32": zlib.crc32(pixels),
             }

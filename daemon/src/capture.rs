@@ -20,6 +20,8 @@ use fovea_shm::{
     CameraName, FrameLoan, FramePublisher, Qos, Shm, ShmConfig, ShmError, Topic, WireRect,
 };
 
+use crate::config::Health;
+use crate::health::HealthTracker;
 use crate::shared::{Shared, Stage};
 use crate::shutdown::Shutdown;
 
@@ -89,6 +91,8 @@ pub struct CaptureStage {
     /// frames the thread then waits for plans until shortly before the next frame is due, so a
     /// plan that arrives during the wait still commands that frame.
     pub frame_period: Option<Duration>,
+    /// When failing reads make the state `degraded`.
+    pub health: Health,
     /// Shared state.
     pub shared: Arc<Shared>,
     /// Stop.
@@ -139,6 +143,7 @@ impl CaptureStage {
         let sensor_px = f64::from(w) * f64::from(h);
         let mut sink = ShmSink { ffov, roi, pending: None };
         let mut consecutive_other = 0u32;
+        let mut health = HealthTracker::new(self.health);
         // When the next sensor frame is due (set after the last stream of a frame).
         let mut next_due: Option<u64> = None;
         while !self.shutdown.is_requested() {
@@ -154,6 +159,7 @@ impl CaptureStage {
             match self.sensor.read_frame(&mut sink) {
                 Ok(meta) => {
                     consecutive_other = 0;
+                    self.record_read(&mut health, true);
                     let last_of_frame = meta.stream == StreamKind::Roi
                         || !self.streams.roi_in(meta.driver_sequence);
                     if let Some(period) = self.frame_period.filter(|_| last_of_frame) {
@@ -164,18 +170,14 @@ impl CaptureStage {
                         continue;
                     };
                     debug_assert_eq!(stream, meta.stream);
-                    fill_header(
-                        loan.header_mut(),
-                        &meta,
-                        &self.camera,
-                        self.camera_id,
-                        w,
-                        h,
-                        sensor_px,
-                    );
+                    let i = stream_index(meta.stream);
+                    let header = loan.header_mut();
+                    fill_header(header, &meta, &self.camera, self.camera_id, w, h, sensor_px);
+                    header.run_id = self.shared.run_id;
+                    // This thread is the only one that counts published frames.
+                    header.publish_index = self.shared.frames[i].load(Ordering::Relaxed) + 1;
                     let delivered = loan.send()?;
                     let now = monotonic_ns();
-                    let i = stream_index(meta.stream);
                     self.shared.frames[i].fetch_add(1, Ordering::Relaxed);
                     self.shared.last_sequence.store(meta.sequence, Ordering::Relaxed);
                     if delivered == 0 {
@@ -192,10 +194,15 @@ impl CaptureStage {
                 }
                 Err(e) => match e.kind() {
                     ErrorKind::Timeout | ErrorKind::Protocol => {
+                        self.record_read(&mut health, false);
                         tracing::debug!(error = %e, "frame lost");
                     }
-                    ErrorKind::Disconnected => self.reconnect(&e),
+                    ErrorKind::Disconnected => {
+                        self.reconnect(&e);
+                        self.set_state(&health);
+                    }
                     _ => {
+                        self.record_read(&mut health, false);
                         consecutive_other += 1;
                         tracing::warn!(error = %e, "reading a frame failed");
                         if consecutive_other >= 50 {
@@ -210,12 +217,32 @@ impl CaptureStage {
         Ok(())
     }
 
+    /// Counts one frame read in the health window and updates the state.
+    fn record_read(&self, health: &mut HealthTracker, ok: bool) {
+        let was = health.degraded();
+        let now = health.record(ok);
+        self.shared.consecutive_failures.store(health.consecutive_failures(), Ordering::Relaxed);
+        if now != was {
+            if now {
+                tracing::warn!("many frame reads fail: state degraded");
+            } else {
+                tracing::info!("frame reads recovered: state streaming");
+            }
+            self.set_state(health);
+        }
+    }
+
+    fn set_state(&self, health: &HealthTracker) {
+        let state =
+            if health.degraded() { daemon_state::DEGRADED } else { daemon_state::STREAMING };
+        self.shared.state.store(state, Ordering::Relaxed);
+    }
+
     /// Sends `plan` to the sensor; false when the sensor is gone.
     fn apply(&mut self, plan: &RoiSchedule) -> bool {
         match self.sensor.schedule(plan) {
             Ok(()) => true,
             Err(e) => {
-                self.shared.plan_errors.fetch_add(1, Ordering::Relaxed);
                 if e.kind() == ErrorKind::Disconnected {
                     return false;
                 }

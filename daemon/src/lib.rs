@@ -14,6 +14,7 @@
 
 pub mod capture;
 pub mod config;
+pub mod health;
 pub mod inference;
 pub mod notify;
 pub mod policy;
@@ -261,11 +262,14 @@ pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonE
     let options =
         UsbSensorOptions { control_timeout: cfg.control_timeout, frame_timeout: cfg.frame_timeout };
     match &cfg.driver {
-        DriverConfig::Mock { scene, pacing } => {
+        DriverConfig::Mock { scene, pacing, faults } => {
             let mut settings = DeviceSettings::new(scene.clone());
             settings.pacing = *pacing;
             settings.max_fps = cfg.streams.fps.max(60.0);
-            let device = MockUsbDevice::new(settings)?;
+            if faults.any() {
+                tracing::warn!(?faults, "the mock sensor injects faults ([sensor.mock.faults])");
+            }
+            let device = MockUsbDevice::with_faults(settings, *faults)?;
             let sensor = UsbSensor::open(device, options)
                 .map_err(|source| DaemonError::Sensor { driver: "mock".into(), source })?;
             Ok(Box::new(sensor))
@@ -467,6 +471,7 @@ pub fn run_with(
         streams,
         plans: plan_rx,
         frame_period,
+        health: config.health,
         shared: Arc::clone(&shared),
         shutdown: shutdown.clone(),
     };
@@ -571,6 +576,28 @@ pub fn run_with(
             tracing::error!(thread = name, "thread panicked");
         }
     }
+    // The run's totals, once every stage has stopped (nothing counts any more).
+    let totals = supervisor::make_stats(
+        &shared,
+        config.camera_id,
+        monotonic_ns(),
+        started,
+        &mut supervisor::RateState::default(),
+        (0, 0),
+        (0, 0),
+    );
+    tracing::info!(
+        frames_ffov = totals.frames[0],
+        frames_roi = totals.frames[1],
+        dropped = totals.dropped,
+        corrupt = totals.corrupt,
+        timeouts = totals.timeouts,
+        reconnects = totals.reconnects,
+        plans = totals.plans,
+        plans_refused = totals.plans_refused,
+        run_id = totals.run_id,
+        "stopped: run totals"
+    );
     if let Some(reason) = shared.fatal() {
         return Err(DaemonError::Stage { stage: "daemon", reason });
     }
@@ -605,6 +632,7 @@ fn supervise(
     let mut rates = supervisor::RateState::default();
     let mut scratch = Vec::with_capacity(4096);
     let mut was_hung = false;
+    let mut was_failing = false;
     let mut next_sweep = started + DEAD_NODE_SWEEP.as_nanos() as u64;
     while !shutdown.is_requested() {
         std::thread::sleep(tick);
@@ -641,9 +669,22 @@ fn supervise(
             tracing::error!(stages = ?names, "stage hung: withholding the watchdog");
         }
         was_hung = !hung.is_empty();
+        let failing = supervisor::failing(shared, config.health.failure_limit);
+        if failing.is_some() != was_failing {
+            match failing {
+                Some(n) => tracing::error!(
+                    failed_reads = n,
+                    limit = config.health.failure_limit,
+                    "the sensor fails every frame read: withholding the watchdog (systemd restarts the daemon)"
+                ),
+                None => tracing::info!("frame reads succeed again: the watchdog is fed"),
+            }
+        }
+        was_failing = failing.is_some();
         if let Some(every) = watchdog_every
             && ready
             && hung.is_empty()
+            && failing.is_none()
             && now >= next_watchdog
         {
             notifier.watchdog();
@@ -663,7 +704,7 @@ fn supervise(
                 inference,
             );
             stats_pub.publish(&stats)?;
-            let line = supervisor::status_line(config.camera.as_str(), &stats, &hung);
+            let line = supervisor::status_line(config.camera.as_str(), &stats, &hung, failing);
             if ready {
                 notifier.status(&line);
             }

@@ -85,8 +85,8 @@ pub struct Shared {
     pub undelivered: AtomicU64,
     /// Plans published.
     pub plans: AtomicU64,
-    /// Plans the sensor refused.
-    pub plan_errors: AtomicU64,
+    /// Plans that did not take effect (the sensor's count).
+    pub plans_refused: AtomicU64,
     /// Mirrors of the sensor's counters.
     pub dropped: AtomicU64,
     /// Damaged frames discarded.
@@ -103,6 +103,10 @@ pub struct Shared {
     pub detected_frames: AtomicU64,
     /// Driver name and device FourCC for the stats (set once the sensor is open).
     pub identity: std::sync::OnceLock<([u8; 8], [u8; 4])>,
+    /// This run's identity: its start time, CLOCK_REALTIME ns (never 0).
+    pub run_id: u64,
+    /// Frame reads that failed in a row (damaged, timed out), up to the last one.
+    pub consecutive_failures: AtomicU64,
     /// Stages that run (the inference stage only with a detector).
     running: [AtomicBool; 3],
     heartbeats: [AtomicU64; 3],
@@ -118,14 +122,14 @@ impl Default for Shared {
 }
 
 impl Shared {
-    /// All zero, state "starting".
+    /// All zero, state "starting", a new run id.
     pub fn new() -> Self {
         Self {
             frames: [AtomicU64::new(0), AtomicU64::new(0)],
             last_sequence: AtomicU64::new(0),
             undelivered: AtomicU64::new(0),
             plans: AtomicU64::new(0),
-            plan_errors: AtomicU64::new(0),
+            plans_refused: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             corrupt: AtomicU64::new(0),
             timeouts: AtomicU64::new(0),
@@ -134,6 +138,11 @@ impl Shared {
             first_frame: AtomicBool::new(false),
             detected_frames: AtomicU64::new(0),
             identity: std::sync::OnceLock::new(),
+            run_id: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(1, |d| d.as_nanos() as u64)
+                .max(1),
+            consecutive_failures: AtomicU64::new(0),
             running: [AtomicBool::new(true), AtomicBool::new(true), AtomicBool::new(false)],
             heartbeats: [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)],
             latency: Mutex::new(LatencyWindow::new()),
@@ -195,6 +204,7 @@ impl Shared {
         self.corrupt.store(c.corrupt, Ordering::Relaxed);
         self.timeouts.store(c.timeouts, Ordering::Relaxed);
         self.reconnects.store(c.reconnects, Ordering::Relaxed);
+        self.plans_refused.store(c.plans_refused, Ordering::Relaxed);
     }
 
     /// A stage failed for good; the supervisor stops the daemon with this error.

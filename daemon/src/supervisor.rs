@@ -69,30 +69,27 @@ pub fn make_stats(
         detected_frames: shared.detected_frames.load(Ordering::Relaxed),
         driver: shared.identity.get().map_or([0; 8], |i| i.0),
         device_format: shared.identity.get().map_or([0; 4], |i| i.1),
-        reserved0: 0,
-        reserved: [0; 1],
+        plans_refused: u32::try_from(shared.plans_refused.load(Ordering::Relaxed))
+            .unwrap_or(u32::MAX),
+        run_id: shared.run_id,
     };
     rates.last_ns = now_ns;
     rates.last_frames = frames;
     s
 }
 
-/// Human-readable state name.
-pub fn state_name(code: u32) -> &'static str {
-    match code {
-        daemon_state::STARTING => "starting",
-        daemon_state::STREAMING => "streaming",
-        daemon_state::RECONNECTING => "reconnecting",
-        daemon_state::STOPPING => "stopping",
-        _ => "unknown",
-    }
+/// Whether the sensor has failed `limit` frame reads in a row (`limit` 0: never): then the
+/// watchdog is withheld, as for a hung stage, so that systemd restarts the daemon.
+pub fn failing(shared: &Shared, limit: u64) -> Option<u64> {
+    let n = shared.consecutive_failures.load(Ordering::Relaxed);
+    (limit > 0 && n >= limit).then_some(n)
 }
 
 /// The one-line status (`STATUS=` and the live stats log line).
-pub fn status_line(camera: &str, s: &Stats, hung: &[Stage]) -> String {
+pub fn status_line(camera: &str, s: &Stats, hung: &[Stage], failing: Option<u64>) -> String {
     let mut line = format!(
         "{camera}: {} | {}{} | ffov {:.1} fps, roi {:.1} fps | seq {} | dropped {} corrupt {} timeouts {} reconnects {} | plans {} | capture->publish p50 {:.2} ms p99 {:.2} ms",
-        state_name(s.state),
+        daemon_state::name(s.state),
         s.driver_name(),
         s.device_format_name().map(|f| format!(" {f}")).unwrap_or_default(),
         s.fps[0],
@@ -113,9 +110,15 @@ pub fn status_line(camera: &str, s: &Stats, hung: &[Stage]) -> String {
             s.inference_p99_ns as f64 / 1e6
         ));
     }
+    if s.plans_refused > 0 {
+        line.push_str(&format!(" | plans refused {}", s.plans_refused));
+    }
     if !hung.is_empty() {
         let names: Vec<&str> = hung.iter().map(|s| s.name()).collect();
         line.push_str(&format!(" | HUNG: {}", names.join(", ")));
+    }
+    if let Some(n) = failing {
+        line.push_str(&format!(" | FAILING: {n} frame reads in a row"));
     }
     line
 }
@@ -159,6 +162,21 @@ mod tests {
         let st = make_stats(&s, 7, 3000 * MS, 0, &mut r, (0, 0), (0, 0));
         assert_eq!(st.fps[0], 30.0);
         assert_eq!(st.fps[1], 0.0);
-        assert!(status_line("cam", &st, &[Stage::Policy]).contains("HUNG: policy"));
+        assert!(status_line("cam", &st, &[Stage::Policy], None).contains("HUNG: policy"));
+        assert_eq!(st.run_id, s.run_id);
+        assert!(st.run_id > 0);
+    }
+
+    #[test]
+    fn failing_reads_withhold_only_past_the_limit() {
+        let s = Shared::new();
+        s.consecutive_failures.store(89, Ordering::Relaxed);
+        assert_eq!(failing(&s, 90), None);
+        s.consecutive_failures.store(90, Ordering::Relaxed);
+        assert_eq!(failing(&s, 90), Some(90));
+        assert_eq!(failing(&s, 0), None, "0 turns the limit off");
+        let mut r = RateState::default();
+        let st = make_stats(&s, 0, MS, 0, &mut r, (0, 0), (0, 0));
+        assert!(status_line("cam", &st, &[], Some(90)).contains("FAILING: 90 frame reads"));
     }
 }

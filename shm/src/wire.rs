@@ -99,8 +99,14 @@ pub struct FrameHeader {
     pub flags: u32,
     /// Zero.
     pub reserved0: u32,
+    /// The daemon run that published the frame: its start time, CLOCK_REALTIME nanoseconds
+    /// (a new value at every start; 0: not set, a writer older than this field).
+    pub run_id: u64,
+    /// This frame's number among the frames of its stream published in this run, from 1: a
+    /// client that sees it jump by more than one missed the frames in between (0: not set).
+    pub publish_index: u64,
     /// Zero.
-    pub reserved: [u64; 6],
+    pub reserved: [u64; 4],
 }
 
 impl FrameHeader {
@@ -357,6 +363,21 @@ pub mod daemon_state {
     pub const RECONNECTING: u32 = 2;
     /// Shutting down.
     pub const STOPPING: u32 = 3;
+    /// Streaming, but many frame reads fail (damaged, timed out): see `corrupt` and
+    /// `timeouts`.
+    pub const DEGRADED: u32 = 4;
+
+    /// The state's name, as `fovea stat` and the daemon's status line print it.
+    pub const fn name(code: u32) -> &'static str {
+        match code {
+            STARTING => "starting",
+            STREAMING => "streaming",
+            RECONNECTING => "reconnecting",
+            STOPPING => "stopping",
+            DEGRADED => "degraded",
+            _ => "unknown",
+        }
+    }
 }
 
 /// Daemon statistics, the payload of `fovea/<camera>/stats`, published once per interval.
@@ -404,10 +425,10 @@ pub struct Stats {
     pub driver: [u8; 8],
     /// FourCC the device delivers (`YUYV`, `MJPG`, ...); zeros: the frames' own pixel format.
     pub device_format: [u8; 4],
-    /// Zero.
-    pub reserved0: u32,
-    /// Zero.
-    pub reserved: [u64; 1],
+    /// Plans the sensor refused (stalled or rejected requests) since start, saturating.
+    pub plans_refused: u32,
+    /// The daemon run: its start time, CLOCK_REALTIME nanoseconds (0: not set).
+    pub run_id: u64,
 }
 
 impl Stats {
@@ -457,7 +478,9 @@ const _: () = {
     assert!(offset_of!(FrameHeader, driver_sequence) == 128);
     assert!(offset_of!(FrameHeader, flags) == 136);
     assert!(offset_of!(FrameHeader, reserved0) == 140);
-    assert!(offset_of!(FrameHeader, reserved) == 144);
+    assert!(offset_of!(FrameHeader, run_id) == 144);
+    assert!(offset_of!(FrameHeader, publish_index) == 152);
+    assert!(offset_of!(FrameHeader, reserved) == 160);
     assert!(size_of::<PlanEntry>() == 32 && align_of::<PlanEntry>() == 8);
     assert!(offset_of!(PlanEntry, rect) == 8);
     assert!(offset_of!(PlanEntry, object_id) == 24);
@@ -489,7 +512,8 @@ const _: () = {
     assert!(offset_of!(Stats, detected_frames) == 136);
     assert!(offset_of!(Stats, driver) == 144);
     assert!(offset_of!(Stats, device_format) == 152);
-    assert!(offset_of!(Stats, reserved) == 160);
+    assert!(offset_of!(Stats, plans_refused) == 156);
+    assert!(offset_of!(Stats, run_id) == 160);
     assert!(size_of::<WireDetection>() == 32 && align_of::<WireDetection>() == 4);
     assert!(offset_of!(WireDetection, score) == 16);
     assert!(offset_of!(WireDetection, class) == 20);

@@ -19,7 +19,7 @@ use fovea_shm::CameraName;
 pub use detector::DetectorSettings;
 pub use policy::{LearnedDecode, LearnedSettings, OracleTarget, PolicyConfig, PolicyKind};
 pub use sensor::DriverConfig;
-pub use services::LogFormat;
+pub use services::{HEALTH_WINDOW, Health, LogFormat};
 pub use streams::{AcquisitionMode, StreamsConfig, resolved_budget};
 
 use raw::RawConfig;
@@ -78,6 +78,8 @@ pub struct DaemonConfig {
     pub print_stats: bool,
     /// A stage that has not reported for this long is considered hung.
     pub stage_timeout: std::time::Duration,
+    /// When failing frame reads degrade the state and stop the watchdog.
+    pub health: Health,
     /// `tracing` filter directive.
     pub log_level: String,
     /// Log format.
@@ -156,6 +158,18 @@ impl DaemonConfig {
         let (w, h) = self.sensor_size.unwrap_or((0, 0));
         let s = self.streams.resolve(w.max(1), h.max(1));
         let driver = match &self.driver {
+            DriverConfig::Mock { faults, .. } if faults.any() => format!(
+                "mock injecting faults: per frame timeout {} truncated {} corrupt-crc {} wrong-magic {} unplug {} ({} ms), per plan stall {}, after {} frames, seed {}",
+                faults.timeout,
+                faults.truncated,
+                faults.corrupt_crc,
+                faults.wrong_magic,
+                faults.unplug,
+                faults.unplug_duration.as_millis(),
+                faults.stall,
+                faults.after_frames,
+                faults.seed
+            ),
             DriverConfig::Mock { .. } => "mock".to_owned(),
             DriverConfig::Usb { vid, pid, .. } => format!("usb {vid:04x}:{pid:04x}"),
             DriverConfig::V4l2 { device, .. } => format!("v4l2 {}", device.display()),
@@ -309,6 +323,7 @@ fn validate(raw: RawConfig, file: &str, base: &Path) -> Result<DaemonConfig, Con
         stats_interval: services.stats_interval,
         print_stats: services.print_stats,
         stage_timeout: services.stage_timeout,
+        health: services.health,
         log_level: services.log_level,
         log_format: services.log_format,
     })

@@ -288,6 +288,39 @@ pub(super) struct RawMock {
     pub ball: bool,
     pub text_patches: u32,
     pub pacing: MockPacing,
+    #[serde(default)]
+    pub faults: RawFaults,
+}
+
+/// `[sensor.mock.faults]`: chances per frame (`stall`: per plan request).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
+pub(super) struct RawFaults {
+    pub seed: u64,
+    pub timeout: f64,
+    pub truncated: f64,
+    pub corrupt_crc: f64,
+    pub wrong_magic: f64,
+    pub unplug: f64,
+    pub unplug_ms: u64,
+    pub stall: f64,
+    pub after_frames: u64,
+}
+
+impl Default for RawFaults {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            timeout: 0.0,
+            truncated: 0.0,
+            corrupt_crc: 0.0,
+            wrong_magic: 0.0,
+            unplug: 0.0,
+            unplug_ms: 200,
+            stall: 0.0,
+            after_frames: 0,
+        }
+    }
 }
 
 impl Default for RawMock {
@@ -302,6 +335,7 @@ impl Default for RawMock {
             ball: s.ball,
             text_patches: s.text_patches,
             pacing: MockPacing::Realtime,
+            faults: RawFaults::default(),
         }
     }
 }
@@ -537,11 +571,13 @@ impl Default for RawStats {
 #[serde(deny_unknown_fields, rename_all = "kebab-case", default)]
 pub(super) struct RawWatchdog {
     pub stage_timeout_ms: u64,
+    pub degraded_ratio: f64,
+    pub failure_limit: u64,
 }
 
 impl Default for RawWatchdog {
     fn default() -> Self {
-        Self { stage_timeout_ms: 2000 }
+        Self { stage_timeout_ms: 2000, degraded_ratio: 0.25, failure_limit: 90 }
     }
 }
 

@@ -6,7 +6,9 @@ use std::time::Duration;
 use fovea_drivers::PixelFormat;
 use fovea_scene::{MAX_SENSOR_HEIGHT, MAX_SENSOR_WIDTH, SceneConfig};
 
-use super::raw::{Driver, RawMock, RawReplay, RawSensor, RawV4l2};
+use fovea_drivers::usb::FaultRates;
+
+use super::raw::{Driver, RawFaults, RawMock, RawReplay, RawSensor, RawV4l2};
 use super::{ConfigError, in_int_range, in_range, resolve_path};
 
 /// Which driver produces frames.
@@ -18,6 +20,8 @@ pub enum DriverConfig {
         scene: SceneConfig,
         /// Realtime or free-running.
         pacing: fovea_drivers::usb::Pacing,
+        /// Faults the mock device injects on its own (`[sensor.mock.faults]`; all zero: none).
+        faults: FaultRates,
     },
     /// A real USB sensor speaking the fovea protocol, through libusb.
     Usb {
@@ -143,7 +147,55 @@ fn mock(
     };
     fovea_scene::Scene::new(scene.clone())
         .map_err(|e| ConfigError::key(file, "sensor.mock", e.to_string()))?;
-    Ok(DriverConfig::Mock { scene, pacing: m.pacing.into() })
+    Ok(DriverConfig::Mock { scene, pacing: m.pacing.into(), faults: faults(&m.faults, file)? })
+}
+
+/// A probability: 0 to 1, both included.
+pub(super) fn chance(file: &str, key: &str, v: f64) -> Result<(), ConfigError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::key(file, key, format!("must be a chance in [0, 1], got {v}")))
+    }
+}
+
+/// `[sensor.mock.faults]`: every rate a chance in 0..=1, the per-frame ones at most 1 together
+/// (a frame gets at most one of them).
+fn faults(f: &RawFaults, file: &str) -> Result<FaultRates, ConfigError> {
+    let rates = [
+        ("timeout", f.timeout),
+        ("truncated", f.truncated),
+        ("corrupt-crc", f.corrupt_crc),
+        ("wrong-magic", f.wrong_magic),
+        ("unplug", f.unplug),
+        ("stall", f.stall),
+    ];
+    for (name, v) in rates {
+        chance(file, &format!("sensor.mock.faults.{name}"), v)?;
+    }
+    in_int_range(file, "sensor.mock.faults.unplug-ms", f.unplug_ms, 10, 60_000, " ms")?;
+    let out = FaultRates {
+        seed: f.seed,
+        timeout: f.timeout,
+        truncated: f.truncated,
+        corrupt_crc: f.corrupt_crc,
+        wrong_magic: f.wrong_magic,
+        unplug: f.unplug,
+        unplug_duration: Duration::from_millis(f.unplug_ms),
+        stall: f.stall,
+        after_frames: f.after_frames,
+    };
+    if out.per_frame() > 1.0 + 1e-9 {
+        return Err(ConfigError::key(
+            file,
+            "sensor.mock.faults",
+            format!(
+                "timeout + truncated + corrupt-crc + wrong-magic + unplug is {:.3}; a frame gets at most one of them, so they may add up to 1 at most",
+                out.per_frame()
+            ),
+        ));
+    }
+    Ok(out)
 }
 
 fn v4l2(v: &RawV4l2, size: (u32, u32), file: &str) -> Result<DriverConfig, ConfigError> {

@@ -24,6 +24,7 @@ pub(super) struct Services {
     pub stats_interval: Duration,
     pub print_stats: bool,
     pub stage_timeout: Duration,
+    pub health: Health,
     pub log_level: String,
     pub log_format: LogFormat,
 }
@@ -43,6 +44,7 @@ pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Servi
     }
     in_int_range(file, "stats.interval-ms", raw.stats.interval_ms, 100, 60_000, "")?;
     let stage_timeout = stage_timeout(raw, file)?;
+    let health = health(raw, file)?;
     if tracing_subscriber::EnvFilter::try_new(&raw.logging.level).is_err() {
         return Err(ConfigError::key(
             file,
@@ -56,6 +58,7 @@ pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Servi
         stats_interval: Duration::from_millis(raw.stats.interval_ms),
         print_stats: raw.stats.print,
         stage_timeout,
+        health,
         log_level: raw.logging.level.clone(),
         log_format: match raw.logging.format {
             LogFormatName::Auto => LogFormat::Auto,
@@ -63,6 +66,27 @@ pub(super) fn services(raw: &RawConfig, file: &str, base: &Path) -> Result<Servi
             LogFormatName::Plain => LogFormat::Plain,
         },
     })
+}
+
+/// When failing frame reads make the daemon `degraded`, and when they stop the watchdog.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Health {
+    /// `degraded` while at least this fraction of the last [`HEALTH_WINDOW`] frame reads
+    /// failed; `streaming` again once fewer than half as many did.
+    pub degraded_ratio: f64,
+    /// After this many frame reads in a row failed, `WATCHDOG=1` is withheld (systemd then
+    /// restarts the daemon); 0: never.
+    pub failure_limit: u64,
+}
+
+/// Frame reads the `degraded` state looks back over.
+pub const HEALTH_WINDOW: u32 = 32;
+
+fn health(raw: &RawConfig, file: &str) -> Result<Health, ConfigError> {
+    let w = &raw.watchdog;
+    super::in_range(file, "watchdog.degraded-ratio", w.degraded_ratio, 0.0, 1.0)?;
+    in_int_range(file, "watchdog.failure-limit", w.failure_limit, 0, 1_000_000, "")?;
+    Ok(Health { degraded_ratio: w.degraded_ratio, failure_limit: w.failure_limit })
 }
 
 /// `watchdog.stage-timeout-ms`: longer than a healthy wait for a frame.

@@ -250,3 +250,43 @@ fn the_summary_gives_the_budget_the_sensor_really_reads() {
     let c = DaemonConfig::parse("", "t.toml", Path::new(".")).unwrap();
     assert!(c.summary().ends_with("pixel budget 0.1250"), "{}", c.summary());
 }
+
+#[test]
+fn mock_faults_are_chances_and_a_frame_gets_one_at_most() {
+    let c = parse(
+        "[sensor.mock.faults]\nseed = 9\ntimeout = 0.1\ntruncated = 0.2\ncorrupt-crc = 0.3\nwrong-magic = 0.2\nunplug = 0.2\nunplug-ms = 50\nstall = 1.0\nafter-frames = 30\n",
+    )
+    .unwrap();
+    let DriverConfig::Mock { faults, .. } = c.driver else { panic!("{:?}", c.driver) };
+    assert_eq!((faults.seed, faults.after_frames), (9, 30));
+    assert_eq!(faults.unplug_duration, std::time::Duration::from_millis(50));
+    assert!((faults.per_frame() - 1.0).abs() < 1e-9 && faults.stall == 1.0);
+    let DriverConfig::Mock { faults, .. } = parse("").unwrap().driver else { panic!() };
+    assert!(!faults.any(), "no faults unless asked for");
+    for (text, key) in [
+        ("timeout = 1.5", "sensor.mock.faults.timeout"),
+        ("corrupt-crc = -0.1", "sensor.mock.faults.corrupt-crc"),
+        ("stall = nan", "sensor.mock.faults.stall"),
+        ("unplug-ms = 5", "sensor.mock.faults.unplug-ms"),
+        ("timeout = 0.6\nwrong-magic = 0.6", "sensor.mock.faults"),
+        ("oversize = 0.1", "oversize"),
+    ] {
+        let e = parse(&format!("[sensor.mock.faults]\n{text}\n")).unwrap_err();
+        assert!(e.to_string().contains(key), "{text}: {e}");
+    }
+}
+
+#[test]
+fn health_keys_are_checked() {
+    let c = parse("[watchdog]\ndegraded-ratio = 0.5\nfailure-limit = 0\n").unwrap();
+    assert_eq!(c.health, Health { degraded_ratio: 0.5, failure_limit: 0 });
+    assert_eq!(parse("").unwrap().health, Health { degraded_ratio: 0.25, failure_limit: 90 });
+    for (text, key) in [
+        ("degraded-ratio = 0", "watchdog.degraded-ratio"),
+        ("degraded-ratio = 1.2", "watchdog.degraded-ratio"),
+        ("failure-limit = -1", "failure-limit"),
+    ] {
+        let e = parse(&format!("[watchdog]\n{text}\n")).unwrap_err();
+        assert!(e.to_string().contains(key), "{text}: {e}");
+    }
+}
