@@ -192,11 +192,12 @@ format = "plain"
         assert_eq!(s.run_ids.len(), 1, "one run, one id: {s:?}");
         assert_eq!(*s.run_ids.first().unwrap(), totals("run_id"));
     }
-    // The FFoV's sequence gaps are the daemon's drops (from sequence 0, the device's first
-    // frame: frames lost before the client's first one count too).
+    // The FFoV's sequence gaps are the daemon's drops (from the run's first sequence, the
+    // device's first frame: frames lost before the client's first one count too).
     let f = &seen[0];
     if f.missed == 0 {
-        let before = f.first_sequence.unwrap() - (f.first_index.unwrap() - 1);
+        let first = field(&log, "run identity", "first_sequence");
+        let before = f.first_sequence.unwrap() - first - (f.first_index.unwrap() - 1);
         assert_eq!(f.sequence_gaps + before, totals("dropped"), "{f:?}\n{log}");
     }
     assert!(totals("dropped") > 0);

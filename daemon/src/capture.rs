@@ -93,6 +93,10 @@ pub struct CaptureStage {
     pub frame_period: Option<Duration>,
     /// When failing reads make the state `degraded`.
     pub health: Health,
+    /// Added to the sensor's sequences in everything the daemon publishes (and taken off the
+    /// plans it passes to the sensor): [`sequence_base`] of this run, so that sequences never
+    /// repeat across restarts.
+    pub sequence_base: u64,
     /// Shared state.
     pub shared: Arc<Shared>,
     /// Stop.
@@ -173,20 +177,26 @@ impl CaptureStage {
                     let i = stream_index(meta.stream);
                     let header = loan.header_mut();
                     fill_header(header, &meta, &self.camera, self.camera_id, w, h, sensor_px);
+                    header.sequence += self.sequence_base;
+                    if header.plan_id != 0 {
+                        header.plan_source_sequence += self.sequence_base;
+                    }
                     header.run_id = self.shared.run_id;
                     // This thread is the only one that counts published frames.
                     header.publish_index = self.shared.frames[i].load(Ordering::Relaxed) + 1;
                     let delivered = loan.send()?;
                     let now = monotonic_ns();
                     self.shared.frames[i].fetch_add(1, Ordering::Relaxed);
-                    self.shared.last_sequence.store(meta.sequence, Ordering::Relaxed);
+                    self.shared
+                        .last_sequence
+                        .store(meta.sequence + self.sequence_base, Ordering::Relaxed);
                     if delivered == 0 {
                         self.shared.undelivered.fetch_add(1, Ordering::Relaxed);
                     }
                     self.shared.record_latency(now.saturating_sub(meta.timestamp_ns));
                     self.shared.first_frame.store(true, Ordering::Relaxed);
                     tracing::trace!(
-                        seq = meta.sequence,
+                        seq = meta.sequence + self.sequence_base,
                         stream = meta.stream.name(),
                         delivered,
                         "frame"
@@ -240,7 +250,8 @@ impl CaptureStage {
 
     /// Sends `plan` to the sensor; false when the sensor is gone.
     fn apply(&mut self, plan: &RoiSchedule) -> bool {
-        match self.sensor.schedule(plan) {
+        let plan = to_sensor(plan, self.sequence_base);
+        match self.sensor.schedule(&plan) {
             Ok(()) => true,
             Err(e) => {
                 if e.kind() == ErrorKind::Disconnected {
@@ -296,6 +307,35 @@ impl CaptureStage {
     }
 }
 
+/// The first sequence of a run that starts at `run_id` (CLOCK_REALTIME ns): the wall clock in
+/// units of 100 µs, rounded up to a multiple of the ROI period (so that a published sequence
+/// and the sensor's are alike modulo the period). Sequences advance by at most `fps` ≤ 1000 a
+/// second (across reconnects too: an outage skips as many sequences as frame periods passed),
+/// the base by 10 000, so a later run starts above every sequence an earlier one published,
+/// as long as the wall clock does not step back between them.
+pub fn sequence_base(run_id: u64, roi_period: u32) -> u64 {
+    (run_id / 100_000).next_multiple_of(u64::from(roi_period.max(1)))
+}
+
+/// `plan` in the sensor's sequences: targets before the base (which the daemon never
+/// published) vanish.
+fn to_sensor(plan: &RoiSchedule, base: u64) -> RoiSchedule {
+    RoiSchedule {
+        plan_id: plan.plan_id,
+        source_sequence: plan.source_sequence.saturating_sub(base),
+        targets: plan
+            .targets
+            .iter()
+            .filter_map(|t| {
+                Some(fovea_drivers::RoiTarget {
+                    sequence: t.sequence.checked_sub(base)?,
+                    rect: t.rect,
+                })
+            })
+            .collect(),
+    }
+}
+
 /// How long before a frame is due the capture thread stops waiting for plans and asks for it:
 /// a tenth of the period, 1–5 ms (time for the schedule request to reach the sensor).
 fn plan_margin(period: Duration) -> u64 {
@@ -346,4 +386,36 @@ fn fill_header(
     h.driver_sequence = meta.driver_sequence;
     h.flags = meta.flags;
     h.publish_timestamp_ns = monotonic_ns();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_later_run_starts_above_everything_an_earlier_one_published() {
+        let start = 1_797_600_000_000_000_000u64; // CLOCK_REALTIME ns, December 2026
+        for period in [0, 1, 3, 8, 255] {
+            let base = sequence_base(start, period);
+            assert_eq!(base % u64::from(period.max(1)), 0);
+            // The fastest run (1000 fps) for 10 s, restarted 50 ms after it ended.
+            let last = base + 10 * 1000;
+            let next = sequence_base(start + 10_050_000_000, period);
+            assert!(next > last, "period {period}: {next} <= {last}");
+        }
+    }
+
+    #[test]
+    fn plans_go_to_the_sensor_in_its_own_sequences() {
+        let rect = fovea_drivers::PixelRect::new(0, 0, 8, 8);
+        let t = |sequence| fovea_drivers::RoiTarget { sequence, rect };
+        let plan = RoiSchedule {
+            plan_id: 3,
+            source_sequence: 1005,
+            targets: vec![t(999), t(1000), t(1010)],
+        };
+        let s = to_sensor(&plan, 1000);
+        assert_eq!((s.plan_id, s.source_sequence), (3, 5));
+        assert_eq!(s.targets, vec![t(0), t(10)]);
+    }
 }

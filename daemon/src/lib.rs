@@ -439,6 +439,12 @@ pub fn run_with(
     let features = matches!(config.policy.kind, PolicyKind::Learned(_));
 
     let shared = Arc::new(Shared::new());
+    let sequence_base = capture::sequence_base(shared.run_id, streams.roi_period);
+    tracing::info!(
+        run_id = shared.run_id,
+        first_sequence = sequence_base,
+        "run identity (sequences continue above every earlier run's)"
+    );
     shared.set_running(Stage::Inference, detector.is_some());
     // The mock is the USB host code over an in-process device: name it as configured.
     let driver_name = match config.driver {
@@ -472,6 +478,7 @@ pub fn run_with(
         plans: plan_rx,
         frame_period,
         health: config.health,
+        sequence_base,
         shared: Arc::clone(&shared),
         shutdown: shutdown.clone(),
     };
