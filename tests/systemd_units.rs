@@ -47,6 +47,8 @@ fn unit_passes_systemd_analyze_verify() {
         "DeviceAllow=char-usb_device rw",
         "DeviceAllow=char-video4linux rw",
         "ReadWritePaths=/run/fovea",
+        // The private /dev/shm that other local users cannot reach (tests/other_user.rs).
+        "BindPaths=/run/fovea/shm:/dev/shm",
     ] {
         assert!(unit.lines().any(|l| l.starts_with(needed)), "fovead.service lacks {needed}");
     }
@@ -92,6 +94,7 @@ fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
     let mode = |p: &str| std::fs::metadata(r.join(p)).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode("run/fovea"), 0o750);
     assert_eq!(mode("run/fovea/iceoryx2"), 0o700);
+    assert_eq!(mode("run/fovea/shm"), 0o700, "the private /dev/shm is the daemon user's alone");
 
     // The shipped iceoryx2 config uses exactly that folder.
     let iox = std::fs::read_to_string(
@@ -99,6 +102,19 @@ fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
     )
     .unwrap();
     assert!(iox.contains("root-path = \"/run/fovea/iceoryx2/\""), "{iox}");
+}
+
+#[test]
+fn the_client_drop_in_joins_the_daemons_private_shared_memory() {
+    let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
+    let drop_in = std::fs::read_to_string(systemd_dir().join("fovea-client.conf")).unwrap();
+    let line = |text: &str, key: &str| {
+        text.lines().find(|l| l.starts_with(key)).map(str::to_owned).unwrap_or_default()
+    };
+    for key in ["BindPaths=", "User=", "Group="] {
+        assert!(!line(&unit, key).is_empty(), "fovead.service lacks {key}");
+        assert_eq!(line(&unit, key), line(&drop_in, key), "client and daemon differ in {key}");
+    }
 }
 
 #[test]

@@ -360,6 +360,13 @@ pub fn run_with(
     let started = monotonic_ns();
     let shm_config = ShmConfig { iceoryx2_config: config.iceoryx2_config.clone() };
 
+    let shm_dir = std::path::Path::new(fovea_shm::ownership::SHM_DIR);
+    if fovea_shm::ownership::writable_by_everyone(shm_dir) {
+        tracing::warn!(
+            "{} is shared with every local user: another user can stop fovead and its clients from starting (iceoryx2 0.10's node counter there is world-writable); under systemd, fovead.service gives the daemon and its clients a private one (systemd/README.md)",
+            shm_dir.display()
+        );
+    }
     // Resources of daemons and clients that died without cleaning up.
     let iox_config = shm_config.load()?;
     let removed = fovea_shm::admin::cleanup_dead_nodes(&iox_config)?;

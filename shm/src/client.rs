@@ -90,6 +90,23 @@ fn svc_name(name: &str) -> Result<ServiceName, ShmError> {
     })
 }
 
+/// iceoryx2's reason, followed by what the domain's files say about it when another user
+/// owns some of them (or could have overwritten the node counter).
+fn with_ownership_advice(reason: String, cfg: &Config) -> String {
+    let Some(uid) = crate::ownership::current_uid() else { return reason };
+    let suspects = crate::ownership::suspects(
+        std::path::Path::new(crate::ownership::SHM_DIR),
+        &cfg.global.prefix.to_string(),
+        std::path::Path::new(&cfg.global.root_path().to_string()),
+        uid,
+        reason.contains("UnableToGenerateUniqueNodeId"),
+    );
+    match crate::ownership::advice(&suspects, uid) {
+        a if a.is_empty() => reason,
+        a => format!("{reason}: {a}"),
+    }
+}
+
 impl Shm {
     /// Creates a node named `name`. Signals are left to the caller (iceoryx2's own SIGINT and
     /// SIGTERM handling is disabled), so one owner decides how the process stops.
@@ -105,7 +122,7 @@ impl Shm {
             .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| node_err(format!("{e:?}")))?;
+            .map_err(|e| node_err(with_ownership_advice(format!("{e:?}"), &cfg)))?;
         Ok(Self { node, config: cfg })
     }
 

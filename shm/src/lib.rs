@@ -31,6 +31,7 @@
 pub mod admin;
 pub mod client;
 mod error;
+pub mod ownership;
 pub mod services;
 pub mod wire;
 

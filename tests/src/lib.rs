@@ -129,10 +129,21 @@ pub struct Daemon {
 impl Daemon {
     pub fn spawn(config: &Path, envs: &[(&str, &str)]) -> Self {
         let mut cmd = Command::new(bin("fovead"));
-        cmd.arg("--config").arg(config).stdout(Stdio::null()).stderr(Stdio::piped());
-        cmd.env("FOVEA_LOG", "info").env_remove("NOTIFY_SOCKET").env_remove("WATCHDOG_USEC");
+        cmd.arg("--config").arg(config);
         for (k, v) in envs {
             cmd.env(k, v);
+        }
+        Self::from_command(cmd)
+    }
+
+    /// Runs `cmd`, which must end up exec'ing fovead in the same process (a wrapper such as
+    /// `unshare` or `setpriv` that execs), with its stderr collected and info logging.
+    pub fn from_command(mut cmd: Command) -> Self {
+        cmd.stdout(Stdio::null()).stderr(Stdio::piped()).env("FOVEA_LOG", "info");
+        for k in ["NOTIFY_SOCKET", "WATCHDOG_USEC"] {
+            if cmd.get_envs().all(|(name, _)| name != k) {
+                cmd.env_remove(k);
+            }
         }
         let mut child = cmd.spawn().unwrap();
         let stderr = child.stderr.take().unwrap();
