@@ -31,7 +31,7 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
 
     let shm = Shm::new("survivor", &domain.shm_config()).unwrap();
     let roi = shm.frame_subscriber(&CameraName::new("mock0").unwrap(), Topic::Roi).unwrap();
-    assert!(roi.next(Duration::from_secs(5)).unwrap().is_some());
+    let before = *roi.next(Duration::from_secs(5)).unwrap().unwrap().header();
 
     // An operator watching: fovea stat must say within a second that the daemon is gone, and
     // that it restarted when it comes back.
@@ -90,9 +90,18 @@ fn a_killed_daemon_is_cleaned_up_by_the_next_start() {
     let start = Instant::now();
     let mut got = None;
     while start.elapsed() < Duration::from_secs(10) && got.is_none() {
-        got = roi.next(Duration::from_millis(200)).unwrap().map(|f| f.header().sequence);
+        got = roi.next(Duration::from_millis(200)).unwrap().map(|f| *f.header());
     }
-    assert!(got.is_some(), "the surviving client received nothing from the restarted daemon");
+    let after = got.expect("the surviving client received nothing from the restarted daemon");
+    // A new run, told apart by its id, whose sequences continue above the old run's.
+    assert_ne!(after.run_id, before.run_id);
+    assert!(after.run_id > before.run_id && before.run_id > 0);
+    assert!(
+        after.sequence > before.sequence,
+        "sequences repeat across the restart: {} then {}",
+        before.sequence,
+        after.sequence
+    );
     assert_eq!(roi.publishers(), 1);
 
     let (status, log) = second.terminate(Duration::from_secs(10));

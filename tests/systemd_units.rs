@@ -57,6 +57,29 @@ fn unit_passes_systemd_analyze_verify() {
     }
 }
 
+/// `systemd-analyze security` on the unit file (offline: no systemd needed): the overall
+/// exposure stays at most 2.0 ("OK"); 1.6 when measured.
+#[test]
+fn unit_exposure_is_low() {
+    let dir = tempfile::tempdir().unwrap();
+    let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
+    let path = dir.path().join("fovead.service");
+    std::fs::write(&path, unit.replace("/usr/bin/fovead", bin("fovead").to_str().unwrap()))
+        .unwrap();
+    let out = Command::new(tool("systemd-analyze"))
+        .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let overall =
+        text.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_else(|| {
+            panic!("no overall exposure in:\n{text}{}", String::from_utf8_lossy(&out.stderr))
+        });
+    println!("{overall}");
+    assert!(out.status.success(), "exposure above 2.0: {overall}");
+}
+
 #[test]
 fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
     let root = tempfile::tempdir().unwrap();
