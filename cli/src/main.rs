@@ -1,6 +1,7 @@
 //! `fovea`: inspect and record fovead's shared-memory streams.
 
 mod common;
+mod composite;
 mod dataset;
 mod eval;
 mod footage;
@@ -59,6 +60,29 @@ enum Command {
         /// One JSON object per report.
         #[arg(long)]
         json: bool,
+    },
+    /// The composite stream: each FFoV upsampled with the ROI of its sequence pasted at its
+    /// window, published as fovea/<camera>/composite for consumers of one image per frame.
+    Composite {
+        /// Camera name (default: the only one running).
+        #[arg(long)]
+        camera: Option<String>,
+        /// Composite width (with --height; default: the sensor at the ROI's scale, at most
+        /// 3840 on the longer side).
+        #[arg(long, requires = "height")]
+        width: Option<u32>,
+        /// Composite height.
+        #[arg(long, requires = "width")]
+        height: Option<u32>,
+        /// Subscribers the composite service takes.
+        #[arg(long, default_value_t = 8)]
+        max_subscribers: usize,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Seconds to wait for the daemon's streams.
+        #[arg(long, default_value_t = 10.0)]
+        timeout: f64,
     },
     /// The FFoV with the applied ROI drawn, and the ROI crop, as PNG.
     Snapshot {
@@ -568,6 +592,27 @@ fn run(args: Args) -> anyhow::Result<()> {
                 json,
                 &stop,
             )
+        }
+        Command::Composite { camera, width, height, max_subscribers, duration, timeout } => {
+            let camera = common::resolve_camera(&shm, camera.as_deref())?;
+            let size = match (width, height) {
+                (Some(w), Some(h)) if w > 0 && h > 0 && w <= 16384 && h <= 12288 => Some((w, h)),
+                (None, None) => None,
+                _ => {
+                    anyhow::bail!("--width and --height: 1..=16384 and 1..=12288, both or neither")
+                }
+            };
+            anyhow::ensure!(
+                (1..=64).contains(&max_subscribers),
+                "--max-subscribers: 1..=64, got {max_subscribers}"
+            );
+            let options = composite::Options {
+                size,
+                max_subscribers,
+                duration: duration.map(|d| seconds(d, "--duration")).transpose()?,
+                timeout: seconds(timeout, "--timeout")?,
+            };
+            composite::run(&shm, &camera, &options, &stop)
         }
         Command::Snapshot { out, camera, timeout } => {
             let camera = common::resolve_camera(&shm, camera.as_deref())?;

@@ -453,7 +453,7 @@ impl Shm {
         let sname = svc_name(&name)?;
         let b = self.node.service_builder(&sname);
         Ok(match topic {
-            Topic::Ffov | Topic::Roi => {
+            Topic::Ffov | Topic::Roi | Topic::Composite => {
                 let f = b
                     .publish_subscribe::<[u8]>()
                     .user_header::<FrameHeader>()

@@ -20,12 +20,22 @@ pub enum Topic {
     Detections,
     /// Tracked objects (`fovea.Tracks.v1`).
     Tracks,
+    /// Composite frames, the FFoV upsampled with the ROI pasted (`[u8]` +
+    /// `fovea.FrameHeader.v1`), published by `fovea composite`, not by the daemon.
+    Composite,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 6] =
-        [Topic::Ffov, Topic::Roi, Topic::Plan, Topic::Stats, Topic::Detections, Topic::Tracks];
+    pub const ALL: [Topic; 7] = [
+        Topic::Ffov,
+        Topic::Roi,
+        Topic::Plan,
+        Topic::Stats,
+        Topic::Detections,
+        Topic::Tracks,
+        Topic::Composite,
+    ];
 
     /// Last component of the service name.
     pub const fn suffix(self) -> &'static str {
@@ -36,6 +46,7 @@ impl Topic {
             Topic::Stats => "stats",
             Topic::Detections => "detections",
             Topic::Tracks => "tracks",
+            Topic::Composite => "composite",
         }
     }
 

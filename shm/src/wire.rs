@@ -22,6 +22,8 @@ pub const MAX_PLAN_ENTRIES: usize = 256;
 pub const STREAM_FFOV: u32 = 1;
 /// Stream code of the region of interest in [`FrameHeader::stream`].
 pub const STREAM_ROI: u32 = 2;
+/// Stream code of a composite frame (`fovea composite`) in [`FrameHeader::stream`].
+pub const STREAM_COMPOSITE: u32 = 3;
 
 /// Frame flags ([`FrameHeader::flags`]); the same bits as `fovea_drivers::flags`.
 pub mod frame_flags {
@@ -35,6 +37,11 @@ pub mod frame_flags {
     pub const CROP_HARDWARE: u32 = 1 << 3;
     /// The ROI was cropped in software from a full-resolution frame.
     pub const CROP_SOFTWARE: u32 = 1 << 4;
+    /// A composite frame (`fovea/<camera>/composite`): the FFoV upsampled, the ROI of the same
+    /// sequence pasted at its window (`roi`).
+    pub const COMPOSITE: u32 = 1 << 5;
+    /// A composite without an ROI: none of that sequence arrived; `roi` is empty.
+    pub const COMPOSITE_NO_ROI: u32 = 1 << 6;
 }
 
 /// A rectangle in sensor pixel coordinates.
