@@ -16,6 +16,7 @@ if [[ "${1:-}" == "test" ]]; then
   python3 -c 'import venv, ensurepip' 2>/dev/null || need+=(python3-venv)  # Python client test
   command -v ffmpeg >/dev/null || need+=(ffmpeg)             # converts the PETS09 footage (replay test)
   command -v useradd >/dev/null || need+=(passwd)            # tests/other_user.rs creates two users
+  command -v ip >/dev/null || need+=(iproute2)               # tests/bridge.rs: network namespaces
   command -v setpriv >/dev/null && command -v nsenter >/dev/null || need+=(util-linux)  # and switches to them
 fi
 

@@ -12,6 +12,7 @@
 //! old one (`IncompatibleTypes`), so mismatched clients fail at `open`, never by misreading.
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Longest camera name, in bytes (the name field holds it NUL-padded).
 pub const CAMERA_NAME_LEN: usize = 32;
@@ -46,7 +47,20 @@ pub mod frame_flags {
 
 /// A rectangle in sensor pixel coordinates.
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Hash, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.Rect.v1")]
 pub struct WireRect {
     /// Left edge.
@@ -62,7 +76,18 @@ pub struct WireRect {
 /// The user header of every frame sample on `fovea/<camera>/ffov` and `fovea/<camera>/roi`;
 /// the payload is the pixels (`[u8]`, `height` rows of `stride` bytes).
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.FrameHeader.v1")]
 pub struct FrameHeader {
     /// Camera name, UTF-8, NUL-padded.
@@ -150,7 +175,18 @@ fn set_name(b: &mut [u8; CAMERA_NAME_LEN], name: &str) {
 
 /// One entry of an ROI plan: the window to read out at frame `target_sequence`.
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.PlanEntry.v1")]
 pub struct PlanEntry {
     /// Frame the window applies to.
@@ -174,7 +210,9 @@ impl PlanEntry {
 
 /// An ROI plan, the payload of `fovea/<camera>/plan`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[type_name("fovea.RoiPlan.v1")]
 pub struct RoiPlan {
     /// Plan id, increasing, never 0.
@@ -232,7 +270,18 @@ pub const MAX_TRACKS: usize = 64;
 
 /// One detection, in sensor pixels.
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.Detection.v1")]
 pub struct WireDetection {
     /// Left.
@@ -255,7 +304,9 @@ pub struct WireDetection {
 
 /// The saliency detections of one FFoV frame: the payload of `fovea/<camera>/detections`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[type_name("fovea.Detections.v1")]
 pub struct DetectionsMsg {
     /// Sequence of the FFoV frame.
@@ -297,7 +348,18 @@ impl DetectionsMsg {
 
 /// One tracked object, in sensor pixels.
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.Track.v1")]
 pub struct WireTrack {
     /// Track id (never reused within a daemon run).
@@ -326,7 +388,9 @@ pub struct WireTrack {
 
 /// The tracker's state after one FFoV frame: the payload of `fovea/<camera>/tracks`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[type_name("fovea.Tracks.v1")]
 pub struct TracksMsg {
     /// Sequence of the frame the tracker was last updated with.
@@ -389,7 +453,18 @@ pub mod daemon_state {
 
 /// Daemon statistics, the payload of `fovea/<camera>/stats`, published once per interval.
 #[repr(C)]
-#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
 #[type_name("fovea.Stats.v1")]
 pub struct Stats {
     /// When the message was made, CLOCK_MONOTONIC nanoseconds.

@@ -1,0 +1,465 @@
+//! `fovea-bridge`: a camera's shared-memory streams over zenoh, and back into shared memory on
+//! another host.
+//!
+//! On the camera host (default mode) it subscribes to `fovea/<camera>/{ffov, roi, composite,
+//! plan, stats, detections, tracks}` through `fovea_shm` and publishes each sample on the zenoh
+//! key expression of the same name, in the wire format (`fovea_bridge` docs). With `--to-shm`
+//! (the remote host) it subscribes to those key expressions and republishes every sample into
+//! that host's iceoryx2 under the same service names and types, so `fovea stat`, `fovea
+//! snapshot`, the Python client and any shared-memory client work there unchanged.
+//!
+//! Frames go with zenoh's congestion control `Drop` (latest wins on a congested link, like
+//! the shared-memory services), plans, stats, detections and tracks with `Block` (none lost).
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use clap::Parser;
+use fovea_bridge::{
+    Message, TOPICS, camera_keys, check_type, decode, decode_frame, encode_frame, encode_message,
+    is_frame, key, type_name,
+};
+use fovea_shm::wire::{DetectionsMsg, RoiPlan, Stats, TracksMsg};
+use fovea_shm::{
+    CameraName, FramePublisher, FrameSubscriber, Listens, MessagePublisher, MessageSubscriber, Qos,
+    Shm, ShmConfig, ShmError, Topic,
+};
+use zenoh::Wait as _;
+use zenoh::qos::CongestionControl;
+
+#[derive(Debug, Parser)]
+#[command(name = "fovea-bridge", version, about = "fovea's shared-memory streams over zenoh")]
+struct Args {
+    /// Camera whose streams are bridged.
+    #[arg(long, default_value = "mock0")]
+    camera: String,
+    /// Receive from zenoh and republish into this host's shared memory (the remote end).
+    #[arg(long)]
+    to_shm: bool,
+    /// zenoh endpoints to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// zenoh endpoints to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Find peers by zenoh's multicast scouting too (off: only --listen/--connect).
+    #[arg(long)]
+    scout: bool,
+    /// iceoryx2 config file (root path, prefix) of this host's domain. Also $FOVEA_IOX2_CONFIG.
+    #[arg(long, env = "FOVEA_IOX2_CONFIG")]
+    iceoryx2_config: Option<PathBuf>,
+    /// With --to-shm: subscribers each republished service takes.
+    #[arg(long, default_value_t = 8)]
+    max_subscribers: usize,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Seconds between the bridge's log lines of what it carried.
+    #[arg(long, default_value_t = 5.0)]
+    report: f64,
+}
+
+/// What went through, per topic.
+#[derive(Debug, Default, Clone, Copy)]
+struct Carried {
+    samples: u64,
+    bytes: u64,
+    refused: u64,
+}
+
+fn report(carried: &[(Topic, Carried)], direction: &str) {
+    let parts: Vec<String> = carried
+        .iter()
+        .filter(|(_, c)| c.samples + c.refused > 0)
+        .map(|(t, c)| {
+            let refused =
+                if c.refused > 0 { format!(", {} refused", c.refused) } else { String::new() };
+            format!("{} {} ({:.1} MB{refused})", t.suffix(), c.samples, c.bytes as f64 / 1e6)
+        })
+        .collect();
+    tracing::info!(
+        "{direction}: {}",
+        if parts.is_empty() { "nothing yet".into() } else { parts.join(", ") }
+    );
+}
+
+fn zenoh_session(a: &Args) -> anyhow::Result<zenoh::Session> {
+    let list = |v: &[String]| {
+        format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(","))
+    };
+    let mut c = zenoh::Config::default();
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v).map_err(|e| anyhow::anyhow!("zenoh config {k} = {v}: {e}"))
+    };
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "listen/endpoints", &list(&a.listen))?;
+    set(&mut c, "connect/endpoints", &list(&a.connect))?;
+    set(&mut c, "scouting/multicast/enabled", if a.scout { "true" } else { "false" })?;
+    zenoh::open(c).wait().map_err(|e| anyhow::anyhow!("opening the zenoh session: {e}"))
+}
+
+/// A shared-memory subscriber of one topic, opened once the daemon serves it.
+enum Source {
+    Frames(FrameSubscriber),
+    Plan(MessageSubscriber<RoiPlan>),
+    Stats(MessageSubscriber<Stats>),
+    Detections(MessageSubscriber<DetectionsMsg>),
+    Tracks(MessageSubscriber<TracksMsg>),
+}
+
+impl Source {
+    fn open(shm: &Shm, camera: &CameraName, topic: Topic) -> Result<Self, ShmError> {
+        Ok(match topic {
+            Topic::Ffov | Topic::Roi | Topic::Composite => {
+                Self::Frames(shm.frame_subscriber(camera, topic)?)
+            }
+            Topic::Plan => Self::Plan(shm.plan_subscriber(camera)?),
+            Topic::Stats => Self::Stats(shm.stats_subscriber(camera)?),
+            Topic::Detections => Self::Detections(shm.detections_subscriber(camera)?),
+            Topic::Tracks => Self::Tracks(shm.tracks_subscriber(camera)?),
+        })
+    }
+
+    fn listens(&self) -> &dyn Listens {
+        match self {
+            Self::Frames(s) => s,
+            Self::Plan(s) => s,
+            Self::Stats(s) => s,
+            Self::Detections(s) => s,
+            Self::Tracks(s) => s,
+        }
+    }
+
+    /// Hands every waiting sample to `send` as wire bytes.
+    fn drain(&self, buf: &mut Vec<u8>, send: &mut dyn FnMut(Vec<u8>)) -> Result<(), ShmError> {
+        match self {
+            Self::Frames(s) => {
+                while let Some(f) = s.try_next()? {
+                    let (h, px) = f.parts();
+                    encode_frame(h, px, buf);
+                    send(std::mem::take(buf));
+                }
+            }
+            Self::Plan(s) => drain_messages(s, send)?,
+            Self::Stats(s) => drain_messages(s, send)?,
+            Self::Detections(s) => drain_messages(s, send)?,
+            Self::Tracks(s) => drain_messages(s, send)?,
+        }
+        Ok(())
+    }
+}
+
+fn drain_messages<T>(
+    s: &MessageSubscriber<T>,
+    send: &mut dyn FnMut(Vec<u8>),
+) -> Result<(), ShmError>
+where
+    T: core::fmt::Debug
+        + Copy
+        + iceoryx2::prelude::ZeroCopySend
+        + zerocopy::IntoBytes
+        + zerocopy::Immutable
+        + 'static,
+{
+    while let Some(m) = s.try_next()? {
+        send(encode_message(&m).to_vec());
+    }
+    Ok(())
+}
+
+/// The camera host: shared memory → zenoh.
+fn to_zenoh(
+    a: &Args,
+    shm: &Shm,
+    camera: &CameraName,
+    stop: &AtomicBool,
+    end: Option<Instant>,
+) -> anyhow::Result<()> {
+    let session = zenoh_session(a)?;
+    let mut outs = Vec::new();
+    for topic in TOPICS {
+        let congestion =
+            if is_frame(topic) { CongestionControl::Drop } else { CongestionControl::Block };
+        let p = session
+            .declare_publisher(key(camera, topic))
+            .congestion_control(congestion)
+            .express(is_frame(topic))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring {}: {e}", key(camera, topic)))?;
+        outs.push((topic, p, None::<Source>, Carried::default()));
+    }
+    tracing::info!(
+        camera = %camera,
+        listen = ?a.listen,
+        connect = ?a.connect,
+        "bridging shared memory to zenoh ({})",
+        camera_keys(camera)
+    );
+    let mut next_open = Instant::now();
+    let mut next_report = Instant::now() + Duration::from_secs_f64(a.report);
+    let mut buf = Vec::new();
+    while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
+        if Instant::now() >= next_open {
+            // Services appear when the daemon (or `fovea composite`) starts.
+            next_open = Instant::now() + Duration::from_secs(1);
+            for (topic, _, source, _) in outs.iter_mut().filter(|o| o.2.is_none()) {
+                match Source::open(shm, camera, *topic) {
+                    Ok(s) => {
+                        tracing::info!("subscribed to {}", key(camera, *topic));
+                        *source = Some(s);
+                    }
+                    Err(ShmError::NotFound { .. }) => {}
+                    Err(e) => {
+                        tracing::warn!(error = %e, "cannot subscribe to {}", key(camera, *topic))
+                    }
+                }
+            }
+        }
+        let sources: Vec<&dyn Listens> =
+            outs.iter().filter_map(|o| o.2.as_ref().map(Source::listens)).collect();
+        if sources.is_empty() {
+            std::thread::sleep(Duration::from_millis(100));
+            continue;
+        }
+        fovea_shm::wait_any(&sources, Duration::from_millis(100))?;
+        for (topic, publisher, source, carried) in &mut outs {
+            let Some(source) = source else { continue };
+            let mut failed = None;
+            source.drain(&mut buf, &mut |bytes| {
+                carried.samples += 1;
+                carried.bytes += bytes.len() as u64;
+                if let Err(e) = publisher.put(bytes).attachment(type_name(*topic)).wait() {
+                    failed = Some(e.to_string());
+                }
+            })?;
+            if let Some(e) = failed {
+                tracing::warn!(error = %e, "zenoh put on {}", key(camera, *topic));
+            }
+        }
+        if Instant::now() >= next_report {
+            next_report = Instant::now() + Duration::from_secs_f64(a.report);
+            report(&outs.iter().map(|o| (o.0, o.3)).collect::<Vec<_>>(), "to zenoh");
+        }
+    }
+    report(&outs.iter().map(|o| (o.0, o.3)).collect::<Vec<_>>(), "to zenoh (final)");
+    session.close().wait().map_err(|e| anyhow::anyhow!("closing the zenoh session: {e}"))?;
+    Ok(())
+}
+
+/// The local publishers of the remote end, made when the first sample of each arrives.
+struct Sinks<'s> {
+    shm: &'s Shm,
+    stats_shm: &'s Shm,
+    camera: CameraName,
+    max_subscribers: usize,
+    frames: Vec<(Topic, FramePublisher)>,
+    plan: Option<MessagePublisher<RoiPlan>>,
+    stats: Option<MessagePublisher<Stats>>,
+    detections: Option<MessagePublisher<DetectionsMsg>>,
+    tracks: Option<MessagePublisher<TracksMsg>>,
+}
+
+impl Sinks<'_> {
+    fn frame(&mut self, topic: Topic, bytes: &[u8]) -> anyhow::Result<()> {
+        let (header, pixels) = decode_frame(bytes)?;
+        let i = match self
+            .frames
+            .iter()
+            .position(|(t, p)| *t == topic && p.max_len() >= pixels.len())
+        {
+            Some(i) => i,
+            None => {
+                // First frame of the stream, or a larger one (the daemon was reconfigured).
+                self.frames.retain(|(t, _)| *t != topic);
+                let p = self.shm.frame_publisher(
+                    &self.camera,
+                    topic,
+                    Qos::frames(self.max_subscribers),
+                    pixels.len(),
+                )?;
+                tracing::info!(service = p.name(), bytes = pixels.len(), "republishing frames");
+                self.frames.push((topic, p));
+                self.frames.len() - 1
+            }
+        };
+        let mut loan = self.frames[i].1.loan(pixels.len())?;
+        loan.payload_mut().copy_from_slice(pixels);
+        *loan.header_mut() = header;
+        loan.send()?;
+        Ok(())
+    }
+
+    fn message(&mut self, m: Message) -> anyhow::Result<()> {
+        let (shm, cam, n) = (self.shm, &self.camera, self.max_subscribers);
+        match m {
+            Message::Plan(p) => {
+                publisher(&mut self.plan, || shm.plan_publisher(cam, Qos::plans(n)))?
+                    .publish(&p)?;
+            }
+            Message::Stats(s) => {
+                let stats_shm = self.stats_shm;
+                publisher(&mut self.stats, || stats_shm.stats_publisher(cam, Qos::stats(n)))?
+                    .publish(&s)?;
+            }
+            Message::Detections(d) => {
+                publisher(&mut self.detections, || {
+                    shm.detections_publisher(cam, Qos::perception(n))
+                })?
+                .publish(&d)?;
+            }
+            Message::Tracks(t) => {
+                publisher(&mut self.tracks, || shm.tracks_publisher(cam, Qos::perception(n)))?
+                    .publish(&t)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn publisher<T>(
+    slot: &mut Option<T>,
+    make: impl FnOnce() -> Result<T, ShmError>,
+) -> Result<&mut T, ShmError> {
+    if slot.is_none() {
+        *slot = Some(make()?);
+    }
+    Ok(slot.as_mut().unwrap_or_else(|| unreachable!("set above")))
+}
+
+/// The remote host: zenoh → shared memory.
+fn to_shm(
+    a: &Args,
+    shm_config: &ShmConfig,
+    camera: &CameraName,
+    stop: &AtomicBool,
+    end: Option<Instant>,
+) -> anyhow::Result<()> {
+    let shm = Shm::new("fovea_bridge", shm_config)?;
+    // `fovea stat` knows the daemon by the node that publishes the stats: here the bridge
+    // stands in for it.
+    let stats_shm = Shm::new(fovea_shm::admin::DAEMON_STATS_NODE, shm_config)?;
+    let session = zenoh_session(a)?;
+    // Frames: a short queue, newest kept (latest wins, as in shared memory); messages: all.
+    let (frame_tx, frame_rx) = crossbeam_channel::bounded::<(Topic, Vec<u8>)>(4);
+    let (msg_tx, msg_rx) = crossbeam_channel::bounded::<(Topic, Vec<u8>)>(256);
+    let refused: Arc<[std::sync::atomic::AtomicU64; 7]> = Arc::new(Default::default());
+    let mut subscribers = Vec::new();
+    for (i, topic) in TOPICS.into_iter().enumerate() {
+        let (frames, msgs, refused) = (frame_tx.clone(), msg_tx.clone(), Arc::clone(&refused));
+        let s = session
+            .declare_subscriber(key(camera, topic))
+            .callback(move |sample| {
+                let attachment = sample.attachment().map(|a| a.to_bytes().into_owned());
+                if let Err(e) = check_type(topic, attachment.as_deref()) {
+                    refused[i].fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(error = %e, "refused a sample of {}", sample.key_expr());
+                    return;
+                }
+                let bytes = sample.payload().to_bytes().into_owned();
+                if is_frame(topic) {
+                    // Full: the oldest is on its way to shared memory already; drop this one.
+                    let _ = frames.try_send((topic, bytes));
+                } else {
+                    let _ = msgs.send((topic, bytes));
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", key(camera, topic)))?;
+        subscribers.push(s);
+    }
+    drop((frame_tx, msg_tx));
+    tracing::info!(camera = %camera, listen = ?a.listen, connect = ?a.connect, "bridging zenoh to shared memory");
+    let mut sinks = Sinks {
+        shm: &shm,
+        stats_shm: &stats_shm,
+        camera: camera.clone(),
+        max_subscribers: a.max_subscribers,
+        frames: Vec::new(),
+        plan: None,
+        stats: None,
+        detections: None,
+        tracks: None,
+    };
+    let mut carried: Vec<(Topic, Carried)> =
+        TOPICS.iter().map(|&t| (t, Carried::default())).collect();
+    let mut next_report = Instant::now() + Duration::from_secs_f64(a.report);
+    while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
+        let got = crossbeam_channel::select! {
+            recv(msg_rx) -> m => m.ok(),
+            recv(frame_rx) -> f => f.ok(),
+            default(Duration::from_millis(100)) => None,
+        };
+        if let Some((topic, bytes)) = got {
+            let c = &mut carried[TOPICS.iter().position(|&t| t == topic).unwrap_or(0)].1;
+            let result = if is_frame(topic) {
+                sinks.frame(topic, &bytes)
+            } else {
+                decode(topic, &bytes).map_err(anyhow::Error::from).and_then(|m| match m {
+                    Some(m) => sinks.message(m),
+                    None => Ok(()),
+                })
+            };
+            match result {
+                Ok(()) => {
+                    c.samples += 1;
+                    c.bytes += bytes.len() as u64;
+                }
+                Err(e) => {
+                    c.refused += 1;
+                    tracing::warn!(error = %e, "could not republish a sample of {}", key(camera, topic));
+                }
+            }
+        }
+        if Instant::now() >= next_report {
+            next_report = Instant::now() + Duration::from_secs_f64(a.report);
+            for (i, (_, c)) in carried.iter_mut().enumerate() {
+                c.refused += refused[i].swap(0, Ordering::Relaxed);
+            }
+            report(&carried, "to shared memory");
+        }
+    }
+    report(&carried, "to shared memory (final)");
+    drop(subscribers);
+    session.close().wait().map_err(|e| anyhow::anyhow!("closing the zenoh session: {e}"))?;
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("FOVEA_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    match run(&args) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fovea-bridge: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(a: &Args) -> anyhow::Result<()> {
+    let camera = CameraName::new(&a.camera)?;
+    anyhow::ensure!((1..=64).contains(&a.max_subscribers), "--max-subscribers: 1..=64");
+    anyhow::ensure!(a.report.is_finite() && a.report > 0.0, "--report must be positive");
+    let end = match a.duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some(Instant::now() + Duration::from_secs_f64(d)),
+        Some(d) => anyhow::bail!("--duration must be positive, got {d}"),
+        None => None,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing signal handlers")?;
+    }
+    let shm_config = ShmConfig { iceoryx2_config: a.iceoryx2_config.clone() };
+    if a.to_shm {
+        to_shm(a, &shm_config, &camera, &stop, end)
+    } else {
+        let shm = Shm::new("fovea_bridge", &shm_config)?;
+        to_zenoh(a, &shm, &camera, &stop, end)
+    }
+}

@@ -1,0 +1,155 @@
+//! `fovea-bridge` over a real network stack (issue 16, items 1 and 3): two network namespaces
+//! joined by a veth pair, made by this test and removed after it. In the first, the daemon and
+//! the camera-side bridge; in the second, the remote bridge (`--to-shm`) republishing into a
+//! shared-memory domain of its own. The test reads both domains: every frame that arrives on the
+//! far side has the daemon's header and pixels, bit for bit, sequences only increase, and the
+//! daemon's statistics arrive too. Only the namespaces' own addresses are used.
+//!
+//! Needs root (network namespaces), as the README's test command runs.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests fail loudly by design
+
+use std::collections::HashMap;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use fovea_shm::wire::{FrameHeader, STREAM_FFOV, STREAM_ROI};
+use fovea_shm::{CameraName, Shm, Topic};
+use fovea_system_tests::{DEFAULT_BODY, Daemon, Domain, bin, subscribe};
+
+fn ip(args: &[&str]) {
+    let out = Command::new("ip").args(args).output().expect("ip (Debian's iproute2)");
+    assert!(
+        out.status.success(),
+        "ip {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Two network namespaces and the veth pair between them; removed on drop.
+struct Link {
+    a: String,
+    b: String,
+}
+
+impl Link {
+    fn new() -> Self {
+        let id = std::process::id() % 100_000;
+        let l = Self { a: format!("fovea-a-{id}"), b: format!("fovea-b-{id}") };
+        let (va, vb) = (format!("fva{id}"), format!("fvb{id}"));
+        ip(&["netns", "add", &l.a]);
+        ip(&["netns", "add", &l.b]);
+        ip(&[
+            "link", "add", &va, "netns", &l.a, "type", "veth", "peer", "name", &vb, "netns", &l.b,
+        ]);
+        for (ns, dev, addr) in [(&l.a, &va, "10.231.7.1/24"), (&l.b, &vb, "10.231.7.2/24")] {
+            ip(&["-n", ns, "addr", "add", addr, "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up"]);
+            ip(&["-n", ns, "link", "set", "lo", "up"]);
+        }
+        l
+    }
+
+    /// `argv` inside namespace `ns`.
+    fn command(ns: &str, argv: &[&str]) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns]).args(argv);
+        c
+    }
+}
+
+impl Drop for Link {
+    fn drop(&mut self) {
+        for ns in [&self.a, &self.b] {
+            Command::new("ip").args(["netns", "del", ns]).output().ok();
+        }
+    }
+}
+
+fn bridge(ns: &str, domain: &Domain, extra: &[&str]) -> Daemon {
+    let fovea_bridge = bin("fovea-bridge");
+    let config = domain.iceoryx2_config.to_str().unwrap().to_owned();
+    let mut argv =
+        vec![fovea_bridge.to_str().unwrap(), "--iceoryx2-config", &config, "--report", "1"];
+    argv.extend_from_slice(extra);
+    Daemon::from_command(Link::command(ns, &argv))
+}
+
+#[test]
+fn frames_cross_the_link_bit_for_bit_with_their_headers() {
+    assert_eq!(
+        fovea_shm::ownership::current_uid(),
+        Some(0),
+        "this test makes network namespaces: run the test command as root (the README's does)"
+    );
+    let link = Link::new();
+    let (here, there) = (Domain::new(), Domain::new());
+    let config = here.daemon_config(DEFAULT_BODY);
+    let mut daemon = Daemon::from_command(Link::command(
+        &link.a,
+        &[bin("fovead").to_str().unwrap(), "--config", config.to_str().unwrap()],
+    ));
+    daemon.wait_for("ready: first frame published", Duration::from_secs(30));
+    let mut sender = bridge(&link.a, &here, &["--listen", "tcp/10.231.7.1:7447"]);
+    let mut receiver = bridge(&link.b, &there, &["--to-shm", "--connect", "tcp/10.231.7.1:7447"]);
+    sender.wait_for("subscribed to fovea/mock0/roi", Duration::from_secs(20));
+
+    let camera = CameraName::new("mock0").unwrap();
+    let shm_here = Shm::new("bridge_check_here", &here.shm_config()).unwrap();
+    let shm_there = Shm::new("bridge_check_there", &there.shm_config()).unwrap();
+    let start = Instant::now();
+    let local = [Topic::Ffov, Topic::Roi].map(|t| shm_here.frame_subscriber(&camera, t).unwrap());
+    let remote = [Topic::Ffov, Topic::Roi]
+        .map(|t| subscribe("remote frames", start, || shm_there.frame_subscriber(&camera, t)));
+    let remote_stats = subscribe("remote stats", start, || shm_there.stats_subscriber(&camera));
+
+    // What the daemon published, by (stream, sequence); what arrived, compared against it.
+    let mut sent: HashMap<(u32, u64), (FrameHeader, Vec<u8>)> = HashMap::new();
+    let mut matched = [0usize; 2];
+    let mut last = [0u64; 2];
+    let mut pending: Vec<(FrameHeader, Vec<u8>)> = Vec::new();
+    while matched.iter().any(|&m| m < 30) && start.elapsed() < Duration::from_secs(40) {
+        let sources: Vec<&dyn fovea_shm::Listens> =
+            local.iter().chain(remote.iter()).map(|s| s as &dyn fovea_shm::Listens).collect();
+        fovea_shm::wait_any(&sources, Duration::from_millis(100)).unwrap();
+        for s in &local {
+            while let Some(f) = s.try_next().unwrap() {
+                let (h, px) = f.parts();
+                sent.insert((h.stream, h.sequence), (*h, px.to_vec()));
+            }
+        }
+        for (i, s) in remote.iter().enumerate() {
+            while let Some(f) = s.try_next().unwrap() {
+                let (h, px) = f.parts();
+                assert!(h.sequence > last[i], "remote sequence {} after {}", h.sequence, last[i]);
+                last[i] = h.sequence;
+                pending.push((*h, px.to_vec()));
+            }
+        }
+        pending.retain(|(h, px)| match sent.get(&(h.stream, h.sequence)) {
+            Some((sh, spx)) => {
+                assert_eq!(h, sh, "header changed on the way");
+                assert!(px == spx, "pixels of {} {} changed on the way", h.stream, h.sequence);
+                matched[usize::from(h.stream == STREAM_ROI)] += 1;
+                false
+            }
+            // Arrived before this test read it locally (or the local read lost it).
+            None => h.sequence + 30 > last[usize::from(h.stream == STREAM_ROI)],
+        });
+        sent.retain(|&(_, seq), _| seq + 120 > last[0].max(last[1]));
+    }
+    assert!(matched.iter().all(|&m| m >= 30), "matched {matched:?} frames (ffov, roi)");
+    assert_eq!((STREAM_FFOV, STREAM_ROI), (1, 2));
+    let stats = remote_stats.next(Duration::from_secs(5)).unwrap().expect("the daemon's stats");
+    let run_id = sent.values().next().expect("frames seen here").0.run_id;
+    assert!(stats.frames[0] > 0 && stats.run_id == run_id, "{stats:?}");
+
+    for p in [&mut receiver, &mut sender] {
+        p.signal("TERM");
+        assert!(p.wait(Duration::from_secs(10)).success(), "{}", p.log());
+    }
+    let log = receiver.log();
+    assert!(log.contains("republishing frames"), "{log}");
+    let (status, log) = daemon.terminate(Duration::from_secs(10));
+    assert!(status.success(), "{log}");
+}
