@@ -34,7 +34,9 @@ struct Link {
 
 impl Link {
     fn new() -> Self {
-        let id = std::process::id() % 100_000;
+        static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let id = (std::process::id() % 10_000) * 10 + n;
         let l = Self { a: format!("fovea-a-{id}"), b: format!("fovea-b-{id}") };
         let (va, vb) = (format!("fva{id}"), format!("fvb{id}"));
         ip(&["netns", "add", &l.a]);
@@ -75,8 +77,34 @@ fn bridge(ns: &str, domain: &Domain, extra: &[&str]) -> Daemon {
     Daemon::from_command(Link::command(ns, &argv))
 }
 
+/// The PSNR every JPEG frame must reach at `--jpeg 85` (lowest measured over 60 frames of the
+/// default mock scene: 27.9 dB; its boards and lines are sharp).
+const JPEG_PSNR_FLOOR_DB: f64 = 26.0;
+
+fn psnr(a: &[u8], b: &[u8], h: &FrameHeader) -> f64 {
+    let row = h.width as usize * if h.pixel_format == u32::from_le_bytes(*b"GREY") { 1 } else { 3 };
+    let mut se = 0.0f64;
+    let mut n = 0usize;
+    for (ra, rb) in a.chunks(h.stride as usize).zip(b.chunks(h.stride as usize)) {
+        for (x, y) in ra[..row].iter().zip(&rb[..row]) {
+            se += (f64::from(*x) - f64::from(*y)).powi(2);
+        }
+        n += row;
+    }
+    if se == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64.powi(2) * n as f64 / se).log10() }
+}
+
 #[test]
 fn frames_cross_the_link_bit_for_bit_with_their_headers() {
+    across_the_link(None);
+}
+
+#[test]
+fn jpeg_frames_cross_the_link_above_the_psnr_floor_with_their_headers() {
+    across_the_link(Some(85));
+}
+
+fn across_the_link(jpeg: Option<u8>) {
     assert_eq!(
         fovea_shm::ownership::current_uid(),
         Some(0),
@@ -90,7 +118,12 @@ fn frames_cross_the_link_bit_for_bit_with_their_headers() {
         &[bin("fovead").to_str().unwrap(), "--config", config.to_str().unwrap()],
     ));
     daemon.wait_for("ready: first frame published", Duration::from_secs(30));
-    let mut sender = bridge(&link.a, &here, &["--listen", "tcp/10.231.7.1:7447"]);
+    let quality = jpeg.map(|q| q.to_string());
+    let mut send_args = vec!["--listen", "tcp/10.231.7.1:7447"];
+    if let Some(q) = &quality {
+        send_args.extend(["--jpeg", q.as_str()]);
+    }
+    let mut sender = bridge(&link.a, &here, &send_args);
     let mut receiver = bridge(&link.b, &there, &["--to-shm", "--connect", "tcp/10.231.7.1:7447"]);
     sender.wait_for("subscribed to fovea/mock0/roi", Duration::from_secs(20));
 
@@ -108,6 +141,7 @@ fn frames_cross_the_link_bit_for_bit_with_their_headers() {
     let mut matched = [0usize; 2];
     let mut last = [0u64; 2];
     let mut pending: Vec<(FrameHeader, Vec<u8>)> = Vec::new();
+    let mut min_psnr = f64::INFINITY;
     while matched.iter().any(|&m| m < 30) && start.elapsed() < Duration::from_secs(40) {
         let sources: Vec<&dyn fovea_shm::Listens> =
             local.iter().chain(remote.iter()).map(|s| s as &dyn fovea_shm::Listens).collect();
@@ -129,7 +163,14 @@ fn frames_cross_the_link_bit_for_bit_with_their_headers() {
         pending.retain(|(h, px)| match sent.get(&(h.stream, h.sequence)) {
             Some((sh, spx)) => {
                 assert_eq!(h, sh, "header changed on the way");
-                assert!(px == spx, "pixels of {} {} changed on the way", h.stream, h.sequence);
+                match jpeg {
+                    None => assert!(px == spx, "pixels of {} {} changed", h.stream, h.sequence),
+                    Some(_) => {
+                        let db = psnr(px, spx, h);
+                        min_psnr = min_psnr.min(db);
+                        assert!(db > JPEG_PSNR_FLOOR_DB, "frame {} at {db:.1} dB", h.sequence);
+                    }
+                }
                 matched[usize::from(h.stream == STREAM_ROI)] += 1;
                 false
             }
@@ -139,6 +180,7 @@ fn frames_cross_the_link_bit_for_bit_with_their_headers() {
         sent.retain(|&(_, seq), _| seq + 120 > last[0].max(last[1]));
     }
     assert!(matched.iter().all(|&m| m >= 30), "matched {matched:?} frames (ffov, roi)");
+    println!("matched {matched:?} frames (ffov, roi), lowest PSNR {min_psnr:.1} dB");
     assert_eq!((STREAM_FFOV, STREAM_ROI), (1, 2));
     let stats = remote_stats.next(Duration::from_secs(5)).unwrap().expect("the daemon's stats");
     let run_id = sent.values().next().expect("frames seen here").0.run_id;
@@ -150,6 +192,9 @@ fn frames_cross_the_link_bit_for_bit_with_their_headers() {
     }
     let log = receiver.log();
     assert!(log.contains("republishing frames"), "{log}");
+    for l in sender.log().lines().filter(|l| l.contains("to zenoh (final)")) {
+        println!("{l}");
+    }
     let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");
 }

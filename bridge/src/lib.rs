@@ -49,6 +49,9 @@ pub enum CodecError {
         /// The type's size.
         need: usize,
     },
+    /// A JPEG frame that cannot be encoded or decoded, or does not match its header.
+    #[error("JPEG: {0}")]
+    Jpeg(String),
     /// The attachment names another type (another wire version).
     #[error("type {got:?} where {want} was expected (another fovea wire version?)")]
     Type {
@@ -110,19 +113,123 @@ pub fn encode_frame(header: &FrameHeader, pixels: &[u8], out: &mut Vec<u8>) {
     out.extend_from_slice(pixels);
 }
 
-/// Checks the attachment of a sample of `topic`.
+/// The attachment of a frame whose pixels travel as JPEG (the header stays raw).
+pub const JPEG_FRAME_TYPE: &str = "fovea.FrameHeader.v1+jpeg";
+
+/// How a sample's pixels travel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pixels {
+    /// As in shared memory.
+    Raw,
+    /// JPEG-compressed (frame topics only).
+    Jpeg,
+}
+
+/// Checks the attachment of a sample of `topic` and says how its pixels travel.
 ///
 /// # Errors
 /// [`CodecError::Type`] when it names another type.
-pub fn check_type(topic: Topic, attachment: Option<&[u8]>) -> Result<(), CodecError> {
+pub fn check_type(topic: Topic, attachment: Option<&[u8]>) -> Result<Pixels, CodecError> {
     let want = type_name(topic);
     match attachment {
-        Some(a) if a == want.as_bytes() => Ok(()),
+        Some(a) if a == want.as_bytes() => Ok(Pixels::Raw),
+        Some(a) if is_frame(topic) && a == JPEG_FRAME_TYPE.as_bytes() => Ok(Pixels::Jpeg),
         other => Err(CodecError::Type {
             got: other.map_or_else(|| "(none)".into(), |a| String::from_utf8_lossy(a).into_owned()),
             want,
         }),
     }
+}
+
+fn jpeg_color(header: &FrameHeader) -> Result<(jpeg_encoder::ColorType, usize), CodecError> {
+    match &header.pixel_format.to_le_bytes() {
+        b"RGB3" => Ok((jpeg_encoder::ColorType::Rgb, 3)),
+        b"GREY" => Ok((jpeg_encoder::ColorType::Luma, 1)),
+        other => Err(CodecError::Jpeg(format!(
+            "pixel format {} cannot be sent as JPEG",
+            String::from_utf8_lossy(other)
+        ))),
+    }
+}
+
+/// Writes a frame sample with JPEG pixels at `quality` (1-100) into `out`: the raw header,
+/// then the JPEG stream of the frame.
+///
+/// # Errors
+/// [`CodecError::Jpeg`] for a pixel format other than RGB24/GREY8 or a frame wider or higher
+/// than 65535.
+pub fn encode_frame_jpeg(
+    header: &FrameHeader,
+    pixels: &[u8],
+    quality: u8,
+    out: &mut Vec<u8>,
+    scratch: &mut Vec<u8>,
+) -> Result<(), CodecError> {
+    let (color, bpp) = jpeg_color(header)?;
+    let (w, h) = (header.width as usize, header.height as usize);
+    let row = w * bpp;
+    let stride = header.stride as usize;
+    if pixels.len() < stride * h || row > stride {
+        return Err(CodecError::Pixels {
+            got: pixels.len(),
+            need: stride * h,
+            width: header.width,
+            height: header.height,
+            stride: header.stride,
+        });
+    }
+    let packed = if stride == row {
+        &pixels[..row * h]
+    } else {
+        scratch.clear();
+        for r in pixels.chunks(stride).take(h) {
+            scratch.extend_from_slice(&r[..row]);
+        }
+        scratch.as_slice()
+    };
+    let (w16, h16) = (
+        u16::try_from(w).map_err(|_| CodecError::Jpeg(format!("width {w} over 65535")))?,
+        u16::try_from(h).map_err(|_| CodecError::Jpeg(format!("height {h} over 65535")))?,
+    );
+    out.clear();
+    out.extend_from_slice(header.as_bytes());
+    jpeg_encoder::Encoder::new(&mut *out, quality.clamp(1, 100))
+        .encode(packed, w16, h16, color)
+        .map_err(|e| CodecError::Jpeg(e.to_string()))
+}
+
+/// The header and raw pixels (`stride × height` bytes) of a JPEG frame sample.
+///
+/// # Errors
+/// [`CodecError::Short`], or [`CodecError::Jpeg`] when the stream does not decode to the
+/// header's size and format.
+pub fn decode_frame_jpeg(bytes: &[u8]) -> Result<(FrameHeader, Vec<u8>), CodecError> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    let (header, jpeg) =
+        FrameHeader::read_from_prefix(bytes).map_err(|_| CodecError::Short { got: bytes.len() })?;
+    let (_, bpp) = jpeg_color(&header)?;
+    let colorspace = if bpp == 3 { ColorSpace::RGB } else { ColorSpace::Luma };
+    let options = DecoderOptions::default().jpeg_set_out_colorspace(colorspace);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(jpeg), options);
+    let packed = decoder.decode().map_err(|e| CodecError::Jpeg(e.to_string()))?;
+    let (w, h, stride) = (header.width as usize, header.height as usize, header.stride as usize);
+    let row = w * bpp;
+    if packed.len() != row * h || row > stride {
+        return Err(CodecError::Jpeg(format!(
+            "decoded {} bytes for a {w}x{h} frame of {bpp} bytes a pixel",
+            packed.len()
+        )));
+    }
+    if stride == row {
+        return Ok((header, packed));
+    }
+    let mut out = vec![0u8; stride * h];
+    for (dst, src) in out.chunks_exact_mut(stride).zip(packed.chunks_exact(row)) {
+        dst[..row].copy_from_slice(src);
+    }
+    Ok((header, out))
 }
 
 /// Splits a frame sample into its header and pixels, checking that the pixels are exactly
@@ -221,6 +328,47 @@ mod tests {
     }
 
     #[test]
+    fn jpeg_frames_keep_their_header_and_come_back_close() {
+        // A smooth 64x48 RGB gradient with a padded stride.
+        let (w, h, stride) = (64u32, 48u32, 64 * 3 + 8);
+        let mut pixels = vec![0u8; stride as usize * h as usize];
+        for y in 0..h as usize {
+            for x in 0..w as usize {
+                let p = y * stride as usize + x * 3;
+                pixels[p..p + 3].copy_from_slice(&[(x * 4) as u8, (y * 5) as u8, 128]);
+            }
+        }
+        let header = FrameHeader {
+            width: w,
+            height: h,
+            stride,
+            pixel_format: u32::from_le_bytes(*b"RGB3"),
+            sequence: 5,
+            ..FrameHeader::default()
+        };
+        let (mut out, mut scratch) = (Vec::new(), Vec::new());
+        encode_frame_jpeg(&header, &pixels, 90, &mut out, &mut scratch).unwrap();
+        assert!(out.len() < pixels.len() / 3, "{} bytes", out.len());
+        let (back, px) = decode_frame_jpeg(&out).unwrap();
+        assert_eq!(back, header);
+        assert_eq!(px.len(), pixels.len());
+        let mut se = 0.0f64;
+        for y in 0..h as usize {
+            for x in 0..(w * 3) as usize {
+                let i = y * stride as usize + x;
+                se += (f64::from(px[i]) - f64::from(pixels[i])).powi(2);
+            }
+        }
+        let psnr = 10.0 * (255.0f64.powi(2) / (se / f64::from(w * h * 3))).log10();
+        assert!(psnr > 35.0, "PSNR {psnr:.1} dB");
+        assert_eq!(check_type(Topic::Roi, Some(JPEG_FRAME_TYPE.as_bytes())), Ok(Pixels::Jpeg));
+        assert!(check_type(Topic::Stats, Some(JPEG_FRAME_TYPE.as_bytes())).is_err());
+        // A format JPEG cannot carry is refused, not mangled.
+        let odd = FrameHeader { pixel_format: u32::from_le_bytes(*b"YUYV"), ..header };
+        assert!(encode_frame_jpeg(&odd, &pixels, 90, &mut out, &mut scratch).is_err());
+    }
+
+    #[test]
     fn messages_round_trip_and_types_are_checked() {
         let s = Stats { frames: [5, 6], run_id: 77, corrupt: 3, ..Stats::default() };
         let bytes = encode_message(&s).to_vec();
@@ -229,7 +377,7 @@ mod tests {
         assert_eq!(*back, s);
         assert!(matches!(decode(Topic::Plan, &bytes), Err(CodecError::Size { need: 8256, .. })));
         assert!(decode(Topic::Roi, &bytes).unwrap().is_none());
-        assert!(check_type(Topic::Stats, Some(b"fovea.Stats.v1")).is_ok());
+        assert_eq!(check_type(Topic::Stats, Some(b"fovea.Stats.v1")), Ok(Pixels::Raw));
         assert!(check_type(Topic::Stats, Some(b"fovea.Stats.v2")).is_err());
         assert!(check_type(Topic::Ffov, None).is_err());
     }

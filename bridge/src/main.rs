@@ -19,9 +19,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use clap::Parser;
 use fovea_bridge::{
-    Message, TOPICS, camera_keys, check_type, decode, decode_frame, encode_frame, encode_message,
-    is_frame, key, type_name,
+    JPEG_FRAME_TYPE, Message, Pixels, TOPICS, camera_keys, check_type, decode, decode_frame,
+    decode_frame_jpeg, encode_frame, encode_frame_jpeg, encode_message, is_frame, key, type_name,
 };
+use fovea_shm::wire::FrameHeader;
 use fovea_shm::wire::{DetectionsMsg, RoiPlan, Stats, TracksMsg};
 use fovea_shm::{
     CameraName, FramePublisher, FrameSubscriber, Listens, MessagePublisher, MessageSubscriber, Qos,
@@ -60,6 +61,51 @@ struct Args {
     /// Seconds between the bridge's log lines of what it carried.
     #[arg(long, default_value_t = 5.0)]
     report: f64,
+    /// Send frames as JPEG of this quality (1-100): `80` for every frame stream, `roi=90` for
+    /// one (repeatable). Default: raw, bit for bit (a LAN).
+    #[arg(long, value_name = "[STREAM=]QUALITY")]
+    jpeg: Vec<String>,
+    /// Send at most this many frames a second: `10` for every frame stream, `ffov=5` for one
+    /// (repeatable). Frames in between are skipped (latest wins).
+    #[arg(long, value_name = "[STREAM=]FPS")]
+    max_fps: Vec<String>,
+}
+
+/// Per frame stream (ffov, roi, composite): what `--jpeg` or `--max-fps` set.
+fn per_stream<T: std::str::FromStr + Copy>(
+    values: &[String],
+    what: &str,
+    ok: impl Fn(T) -> bool,
+) -> anyhow::Result<[Option<T>; 3]> {
+    let mut out = [None; 3];
+    for v in values {
+        let (streams, value) = match v.split_once('=') {
+            Some((s, v)) => (vec![s], v),
+            None => (vec!["ffov", "roi", "composite"], v.as_str()),
+        };
+        let parsed: T = value
+            .parse()
+            .ok()
+            .filter(|&x| ok(x))
+            .ok_or_else(|| anyhow::anyhow!("--{what} {v}: not a valid value"))?;
+        for s in streams {
+            let i = ["ffov", "roi", "composite"]
+                .iter()
+                .position(|&n| n == s)
+                .ok_or_else(|| anyhow::anyhow!("--{what} {v}: streams are ffov, roi, composite"))?;
+            out[i] = Some(parsed);
+        }
+    }
+    Ok(out)
+}
+
+fn stream_slot(topic: Topic) -> Option<usize> {
+    match topic {
+        Topic::Ffov => Some(0),
+        Topic::Roi => Some(1),
+        Topic::Composite => Some(2),
+        _ => None,
+    }
 }
 
 /// What went through, per topic.
@@ -68,6 +114,10 @@ struct Carried {
     samples: u64,
     bytes: u64,
     refused: u64,
+    /// Frames left out by --max-fps.
+    skipped: u64,
+    /// Time spent compressing (--jpeg).
+    encode_ns: u64,
 }
 
 fn report(carried: &[(Topic, Carried)], direction: &str) {
@@ -75,9 +125,18 @@ fn report(carried: &[(Topic, Carried)], direction: &str) {
         .iter()
         .filter(|(_, c)| c.samples + c.refused > 0)
         .map(|(t, c)| {
-            let refused =
-                if c.refused > 0 { format!(", {} refused", c.refused) } else { String::new() };
-            format!("{} {} ({:.1} MB{refused})", t.suffix(), c.samples, c.bytes as f64 / 1e6)
+            let mut extra = String::new();
+            if c.refused > 0 {
+                extra.push_str(&format!(", {} refused", c.refused));
+            }
+            if c.skipped > 0 {
+                extra.push_str(&format!(", {} skipped by --max-fps", c.skipped));
+            }
+            if c.encode_ns > 0 && c.samples > 0 {
+                let ms = c.encode_ns as f64 / 1e6 / c.samples as f64;
+                extra.push_str(&format!(", JPEG {ms:.2} ms a frame"));
+            }
+            format!("{} {} ({:.1} MB{extra})", t.suffix(), c.samples, c.bytes as f64 / 1e6)
         })
         .collect();
     tracing::info!(
@@ -133,28 +192,33 @@ impl Source {
         }
     }
 
-    /// Hands every waiting sample to `send` as wire bytes.
-    fn drain(&self, buf: &mut Vec<u8>, send: &mut dyn FnMut(Vec<u8>)) -> Result<(), ShmError> {
+    /// Hands every waiting sample to `each`: frames in place, messages as wire bytes.
+    fn drain(&self, each: &mut dyn FnMut(Item<'_>)) -> Result<(), ShmError> {
         match self {
             Self::Frames(s) => {
                 while let Some(f) = s.try_next()? {
                     let (h, px) = f.parts();
-                    encode_frame(h, px, buf);
-                    send(std::mem::take(buf));
+                    each(Item::Frame(h, px));
                 }
             }
-            Self::Plan(s) => drain_messages(s, send)?,
-            Self::Stats(s) => drain_messages(s, send)?,
-            Self::Detections(s) => drain_messages(s, send)?,
-            Self::Tracks(s) => drain_messages(s, send)?,
+            Self::Plan(s) => drain_messages(s, each)?,
+            Self::Stats(s) => drain_messages(s, each)?,
+            Self::Detections(s) => drain_messages(s, each)?,
+            Self::Tracks(s) => drain_messages(s, each)?,
         }
         Ok(())
     }
 }
 
+/// One sample taken from shared memory.
+enum Item<'a> {
+    Frame(&'a FrameHeader, &'a [u8]),
+    Message(Vec<u8>),
+}
+
 fn drain_messages<T>(
     s: &MessageSubscriber<T>,
-    send: &mut dyn FnMut(Vec<u8>),
+    each: &mut dyn FnMut(Item<'_>),
 ) -> Result<(), ShmError>
 where
     T: core::fmt::Debug
@@ -165,7 +229,7 @@ where
         + 'static,
 {
     while let Some(m) = s.try_next()? {
-        send(encode_message(&m).to_vec());
+        each(Item::Message(encode_message(&m).to_vec()));
     }
     Ok(())
 }
@@ -198,9 +262,12 @@ fn to_zenoh(
         "bridging shared memory to zenoh ({})",
         camera_keys(camera)
     );
+    let jpeg = per_stream::<u8>(&a.jpeg, "jpeg", |q| (1..=100).contains(&q))?;
+    let max_fps = per_stream::<f64>(&a.max_fps, "max-fps", |f| f.is_finite() && f > 0.0)?;
+    let mut last_sent: [Option<Instant>; 3] = [None; 3];
     let mut next_open = Instant::now();
     let mut next_report = Instant::now() + Duration::from_secs_f64(a.report);
-    let mut buf = Vec::new();
+    let mut scratch = Vec::new();
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
         if Instant::now() >= next_open {
             // Services appear when the daemon (or `fovea composite`) starts.
@@ -228,15 +295,52 @@ fn to_zenoh(
         for (topic, publisher, source, carried) in &mut outs {
             let Some(source) = source else { continue };
             let mut failed = None;
-            source.drain(&mut buf, &mut |bytes| {
+            let slot = stream_slot(*topic);
+            let (quality, fps) = slot.map_or((None, None), |i| (jpeg[i], max_fps[i]));
+            let topic = *topic;
+            let mut each = |item: Item<'_>| {
+                let now = Instant::now();
+                let (bytes, attachment) = match item {
+                    Item::Message(bytes) => (bytes, type_name(topic)),
+                    Item::Frame(h, px) => {
+                        if let (Some(i), Some(fps)) = (slot, fps) {
+                            if last_sent[i]
+                                .is_some_and(|t| now.duration_since(t).as_secs_f64() < 1.0 / fps)
+                            {
+                                carried.skipped += 1;
+                                return;
+                            }
+                            last_sent[i] = Some(now);
+                        }
+                        let mut bytes = Vec::new();
+                        match quality {
+                            Some(q) => {
+                                if let Err(e) =
+                                    encode_frame_jpeg(h, px, q, &mut bytes, &mut scratch)
+                                {
+                                    carried.refused += 1;
+                                    failed = Some(e.to_string());
+                                    return;
+                                }
+                                carried.encode_ns += now.elapsed().as_nanos() as u64;
+                                (bytes, JPEG_FRAME_TYPE)
+                            }
+                            None => {
+                                encode_frame(h, px, &mut bytes);
+                                (bytes, type_name(topic))
+                            }
+                        }
+                    }
+                };
                 carried.samples += 1;
                 carried.bytes += bytes.len() as u64;
-                if let Err(e) = publisher.put(bytes).attachment(type_name(*topic)).wait() {
+                if let Err(e) = publisher.put(bytes).attachment(attachment).wait() {
                     failed = Some(e.to_string());
                 }
-            })?;
+            };
+            source.drain(&mut each)?;
             if let Some(e) = failed {
-                tracing::warn!(error = %e, "zenoh put on {}", key(camera, *topic));
+                tracing::warn!(error = %e, "zenoh put on {}", key(camera, topic));
             }
         }
         if Instant::now() >= next_report {
@@ -263,8 +367,15 @@ struct Sinks<'s> {
 }
 
 impl Sinks<'_> {
-    fn frame(&mut self, topic: Topic, bytes: &[u8]) -> anyhow::Result<()> {
-        let (header, pixels) = decode_frame(bytes)?;
+    fn frame(&mut self, topic: Topic, kind: Pixels, bytes: &[u8]) -> anyhow::Result<()> {
+        let decoded;
+        let (header, pixels) = match kind {
+            Pixels::Raw => decode_frame(bytes)?,
+            Pixels::Jpeg => {
+                decoded = decode_frame_jpeg(bytes)?;
+                (decoded.0, decoded.1.as_slice())
+            }
+        };
         let i = match self
             .frames
             .iter()
@@ -343,8 +454,8 @@ fn to_shm(
     let stats_shm = Shm::new(fovea_shm::admin::DAEMON_STATS_NODE, shm_config)?;
     let session = zenoh_session(a)?;
     // Frames: a short queue, newest kept (latest wins, as in shared memory); messages: all.
-    let (frame_tx, frame_rx) = crossbeam_channel::bounded::<(Topic, Vec<u8>)>(4);
-    let (msg_tx, msg_rx) = crossbeam_channel::bounded::<(Topic, Vec<u8>)>(256);
+    let (frame_tx, frame_rx) = crossbeam_channel::bounded::<(Topic, Pixels, Vec<u8>)>(4);
+    let (msg_tx, msg_rx) = crossbeam_channel::bounded::<(Topic, Pixels, Vec<u8>)>(256);
     let refused: Arc<[std::sync::atomic::AtomicU64; 7]> = Arc::new(Default::default());
     let mut subscribers = Vec::new();
     for (i, topic) in TOPICS.into_iter().enumerate() {
@@ -353,17 +464,20 @@ fn to_shm(
             .declare_subscriber(key(camera, topic))
             .callback(move |sample| {
                 let attachment = sample.attachment().map(|a| a.to_bytes().into_owned());
-                if let Err(e) = check_type(topic, attachment.as_deref()) {
-                    refused[i].fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(error = %e, "refused a sample of {}", sample.key_expr());
-                    return;
-                }
+                let pixels = match check_type(topic, attachment.as_deref()) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        refused[i].fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(error = %e, "refused a sample of {}", sample.key_expr());
+                        return;
+                    }
+                };
                 let bytes = sample.payload().to_bytes().into_owned();
                 if is_frame(topic) {
                     // Full: the oldest is on its way to shared memory already; drop this one.
-                    let _ = frames.try_send((topic, bytes));
+                    let _ = frames.try_send((topic, pixels, bytes));
                 } else {
-                    let _ = msgs.send((topic, bytes));
+                    let _ = msgs.send((topic, pixels, bytes));
                 }
             })
             .wait()
@@ -392,10 +506,10 @@ fn to_shm(
             recv(frame_rx) -> f => f.ok(),
             default(Duration::from_millis(100)) => None,
         };
-        if let Some((topic, bytes)) = got {
+        if let Some((topic, pixels, bytes)) = got {
             let c = &mut carried[TOPICS.iter().position(|&t| t == topic).unwrap_or(0)].1;
             let result = if is_frame(topic) {
-                sinks.frame(topic, &bytes)
+                sinks.frame(topic, pixels, &bytes)
             } else {
                 decode(topic, &bytes).map_err(anyhow::Error::from).and_then(|m| match m {
                     Some(m) => sinks.message(m),
