@@ -55,6 +55,15 @@ fn spatial_downsampling_reads_only_a_larger_ffov() {
         shm.frame_subscriber(&CameraName::new("mock0").unwrap(), Topic::Roi),
         Err(ShmError::NotFound { .. })
     ));
+    // The operator's view leaves the ROI out instead of failing on it.
+    let out = domain.fovea(&["stat", "--camera", "mock0", "--duration", "1.5", "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "fovea stat: {}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let streams = report["streams"].as_array().unwrap();
+    assert_eq!(streams.len(), 1, "{stdout}");
+    assert_eq!(streams[0]["stream"], "ffov");
+    assert!(streams[0]["frames"].as_u64().unwrap() > 5, "{stdout}");
     let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");
 }

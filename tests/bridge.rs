@@ -183,6 +183,15 @@ fn across_the_link(jpeg: Option<u8>) {
     println!("matched {matched:?} frames (ffov, roi), lowest PSNR {min_psnr:.1} dB");
     assert_eq!((STREAM_FFOV, STREAM_ROI), (1, 2));
     let stats = remote_stats.next(Duration::from_secs(5)).unwrap().expect("the daemon's stats");
+    // The operator's tool works on the far side unchanged.
+    let out = there.fovea(&["stat", "--camera", "mock0", "--duration", "1.5", "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "remote fovea stat: {}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    for st in report["streams"].as_array().unwrap() {
+        assert!(st["frames"].as_u64().unwrap() > 5, "remote fovea stat: {stdout}");
+    }
+    assert_eq!(report["daemon"]["state"], "streaming", "{stdout}");
     let run_id = sent.values().next().expect("frames seen here").0.run_id;
     assert!(stats.frames[0] > 0 && stats.run_id == run_id, "{stats:?}");
 

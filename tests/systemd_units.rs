@@ -127,6 +127,43 @@ fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
     assert!(iox.contains("root-path = \"/run/fovea/iceoryx2/\""), "{iox}");
 }
 
+/// The bridge's unit: verified like the daemon's, the same private /dev/shm and user, and an
+/// exposure of at most 2.0 with the network open.
+#[test]
+fn the_bridge_unit_verifies_and_shares_the_daemons_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let unit = std::fs::read_to_string(systemd_dir().join("fovea-bridge.service")).unwrap();
+    assert!(
+        unit.contains("ExecStart=/usr/bin/fovea-bridge "),
+        "ExecStart must name /usr/bin/fovea-bridge"
+    );
+    let path = dir.path().join("fovea-bridge.service");
+    std::fs::write(
+        &path,
+        unit.replace("/usr/bin/fovea-bridge", bin("fovea-bridge").to_str().unwrap()),
+    )
+    .unwrap();
+    let out = Command::new(tool("systemd-analyze")).arg("verify").arg(&path).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && stderr.trim().is_empty(), "systemd-analyze verify:\n{stderr}");
+    let daemon = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
+    let line = |text: &str, key: &str| {
+        text.lines().find(|l| l.starts_with(key)).map(str::to_owned).unwrap_or_default()
+    };
+    for key in ["BindPaths=", "User=", "Group=", "UMask=", "ReadWritePaths="] {
+        assert_eq!(line(&unit, key), line(&daemon, key), "bridge and daemon differ in {key}");
+    }
+    let out = Command::new(tool("systemd-analyze"))
+        .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let overall = text.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_default();
+    println!("{overall}");
+    assert!(out.status.success(), "exposure above 2.0: {overall}");
+}
+
 #[test]
 fn the_client_drop_in_joins_the_daemons_private_shared_memory() {
     let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();

@@ -198,8 +198,8 @@ pub fn run(
 ) -> anyhow::Result<()> {
     // A frame service with every subscriber slot taken (idle clients) leaves the daemon's own
     // statistics, whose service keeps slots for operators (fovea_shm::OPERATOR_SLOTS).
-    let frames = |topic: Topic| -> anyhow::Result<Option<FrameSubscriber>> {
-        match open_frames(shm, camera, topic, Duration::from_secs(5)) {
+    let frames = |topic: Topic, wait: Duration| -> anyhow::Result<Option<FrameSubscriber>> {
+        match open_frames(shm, camera, topic, wait) {
             Ok(s) => Ok(Some(s)),
             Err(e) if matches!(e.downcast_ref::<ShmError>(), Some(ShmError::Full { .. })) => {
                 eprintln!("fovea stat: {e}; showing the daemon's statistics without this stream");
@@ -208,7 +208,29 @@ pub fn run(
             Err(e) => Err(e),
         }
     };
-    let subs = [frames(Topic::Ffov)?, frames(Topic::Roi)?];
+    // A stream the daemon does not serve (the spatial baseline has no ROI, the temporal one no
+    // FFoV) is left out once the other one is there; with neither, the daemon is not there.
+    let ffov = frames(Topic::Ffov, Duration::from_secs(5));
+    let wait_roi = if matches!(ffov, Ok(Some(_))) {
+        Duration::from_millis(500)
+    } else {
+        Duration::from_secs(5)
+    };
+    let roi = frames(Topic::Roi, wait_roi);
+    let off = |r: anyhow::Result<Option<FrameSubscriber>>, other_ok: bool, name: &str| match r {
+        Err(e)
+            if other_ok
+                && matches!(e.downcast_ref::<ShmError>(), Some(ShmError::NotFound { .. })) =>
+        {
+            eprintln!(
+                "fovea stat: the daemon serves no {name} stream (its streams.mode); showing the other"
+            );
+            Ok(None)
+        }
+        r => r,
+    };
+    let (ffov_ok, roi_ok) = (matches!(ffov, Ok(Some(_))), matches!(roi, Ok(Some(_))));
+    let subs = [off(ffov, roi_ok, "FFoV")?, off(roi, ffov_ok, "ROI")?];
     let stats = shm.stats_subscriber(camera)?;
     let start = Instant::now();
     let mut windows = [StreamWindow::default(), StreamWindow::default()];
