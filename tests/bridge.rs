@@ -126,6 +126,26 @@ fn across_the_link(jpeg: Option<u8>) {
     let mut sender = bridge(&link.a, &here, &send_args);
     let mut receiver = bridge(&link.b, &there, &["--to-shm", "--connect", "tcp/10.231.7.1:7447"]);
     sender.wait_for("subscribed to fovea/mock0/roi", Duration::from_secs(20));
+    // `fovea composite` on the camera host: its stream crosses like the daemon's (raw run).
+    let composite = jpeg.is_none().then(|| {
+        std::process::Command::new(bin("fovea"))
+            .args([
+                "composite",
+                "--camera",
+                "mock0",
+                "--duration",
+                "8",
+                "--width",
+                "640",
+                "--height",
+                "360",
+            ])
+            .env("FOVEA_IOX2_CONFIG", &here.iceoryx2_config)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    });
 
     let camera = CameraName::new("mock0").unwrap();
     let shm_here = Shm::new("bridge_check_here", &here.shm_config()).unwrap();
@@ -192,6 +212,42 @@ fn across_the_link(jpeg: Option<u8>) {
         assert!(st["frames"].as_u64().unwrap() > 5, "remote fovea stat: {stdout}");
     }
     assert_eq!(report["daemon"]["state"], "streaming", "{stdout}");
+    if let Some(mut composite) = composite {
+        sender.wait_for("subscribed to fovea/mock0/composite", Duration::from_secs(20));
+        let there_composite = subscribe("remote composite", start, || {
+            shm_there.frame_subscriber(&camera, Topic::Composite)
+        });
+        let here_composite = shm_here.frame_subscriber(&camera, Topic::Composite).unwrap();
+        // Both sides' composites by sequence (each side's queue keeps the latest two), then
+        // every sequence seen on both sides must be the same bytes.
+        let (mut mine, mut theirs): (HashMap<u64, Vec<u8>>, HashMap<u64, Vec<u8>>) =
+            (HashMap::new(), HashMap::new());
+        let until = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < until {
+            fovea_shm::wait_any(&[&here_composite, &there_composite], Duration::from_millis(50))
+                .unwrap();
+            while let Some(f) = here_composite.try_next().unwrap() {
+                mine.insert(f.header().sequence, f.pixels().to_vec());
+            }
+            while let Some(f) = there_composite.try_next().unwrap() {
+                assert_eq!(f.header().stream, fovea_shm::wire::STREAM_COMPOSITE);
+                theirs.insert(f.header().sequence, f.pixels().to_vec());
+            }
+        }
+        let common: Vec<u64> = theirs.keys().filter(|k| mine.contains_key(k)).copied().collect();
+        for seq in &common {
+            assert!(mine[seq] == theirs[seq], "composite {seq} changed on the way");
+        }
+        assert!(
+            common.len() >= 5,
+            "{} composites seen on both sides ({} here, {} there)",
+            common.len(),
+            mine.len(),
+            theirs.len()
+        );
+        composite.kill().ok();
+        composite.wait().ok();
+    }
     let run_id = sent.values().next().expect("frames seen here").0.run_id;
     assert!(stats.frames[0] > 0 && stats.run_id == run_id, "{stats:?}");
 

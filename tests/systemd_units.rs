@@ -22,19 +22,46 @@ fn tool(name: &str) -> PathBuf {
     panic!("{name} not found: install Debian's `systemd` package (the README's test command does)");
 }
 
-#[test]
-fn unit_passes_systemd_analyze_verify() {
-    // verify insists that ExecStart= binaries exist; point them at the freshly built fovead.
-    let dir = tempfile::tempdir().unwrap();
-    let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
-    assert!(unit.contains("ExecStart=/usr/bin/fovead "), "ExecStart must name /usr/bin/fovead");
-    let local = unit.replace("/usr/bin/fovead", bin("fovead").to_str().unwrap());
-    let path = dir.path().join("fovead.service");
-    std::fs::write(&path, local).unwrap();
-    let out = Command::new(tool("systemd-analyze")).arg("verify").arg(&path).output().unwrap();
+/// The unit `name` (`fovead.service`) with its `/usr/bin/<binary>` pointed at the freshly built
+/// one (systemd-analyze insists that ExecStart= binaries exist), in `dir`; and its text.
+fn local_unit(dir: &Path, name: &str, binary: &str) -> (PathBuf, String) {
+    let unit = std::fs::read_to_string(systemd_dir().join(name)).unwrap();
+    let installed = format!("/usr/bin/{binary}");
+    assert!(unit.contains(&format!("ExecStart={installed} ")), "ExecStart must name {installed}");
+    let path = dir.join(name);
+    std::fs::write(&path, unit.replace(&installed, bin(binary).to_str().unwrap())).unwrap();
+    (path, unit)
+}
+
+/// `systemd-analyze verify`: fails on an error or any warning.
+fn verify(path: &Path) {
+    let out = Command::new(tool("systemd-analyze")).arg("verify").arg(path).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "systemd-analyze verify failed:\n{stderr}");
     assert!(stderr.trim().is_empty(), "systemd-analyze verify warned:\n{stderr}");
+}
+
+/// `systemd-analyze security` offline (no systemd needed): fails above an exposure of 2.0.
+fn assert_exposure_low(path: &Path) {
+    let out = Command::new(tool("systemd-analyze"))
+        .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
+        .arg(path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let overall =
+        text.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_else(|| {
+            panic!("no overall exposure in:\n{text}{}", String::from_utf8_lossy(&out.stderr))
+        });
+    println!("{overall}");
+    assert!(out.status.success(), "exposure above 2.0: {overall}");
+}
+
+#[test]
+fn unit_passes_systemd_analyze_verify() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, unit) = local_unit(dir.path(), "fovead.service", "fovead");
+    verify(&path);
 
     for needed in [
         "Type=notify",
@@ -62,22 +89,7 @@ fn unit_passes_systemd_analyze_verify() {
 #[test]
 fn unit_exposure_is_low() {
     let dir = tempfile::tempdir().unwrap();
-    let unit = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
-    let path = dir.path().join("fovead.service");
-    std::fs::write(&path, unit.replace("/usr/bin/fovead", bin("fovead").to_str().unwrap()))
-        .unwrap();
-    let out = Command::new(tool("systemd-analyze"))
-        .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    let overall =
-        text.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_else(|| {
-            panic!("no overall exposure in:\n{text}{}", String::from_utf8_lossy(&out.stderr))
-        });
-    println!("{overall}");
-    assert!(out.status.success(), "exposure above 2.0: {overall}");
+    assert_exposure_low(&local_unit(dir.path(), "fovead.service", "fovead").0);
 }
 
 #[test]
@@ -132,20 +144,8 @@ fn sysusers_and_tmpfiles_apply_to_a_scratch_root() {
 #[test]
 fn the_bridge_unit_verifies_and_shares_the_daemons_memory() {
     let dir = tempfile::tempdir().unwrap();
-    let unit = std::fs::read_to_string(systemd_dir().join("fovea-bridge.service")).unwrap();
-    assert!(
-        unit.contains("ExecStart=/usr/bin/fovea-bridge "),
-        "ExecStart must name /usr/bin/fovea-bridge"
-    );
-    let path = dir.path().join("fovea-bridge.service");
-    std::fs::write(
-        &path,
-        unit.replace("/usr/bin/fovea-bridge", bin("fovea-bridge").to_str().unwrap()),
-    )
-    .unwrap();
-    let out = Command::new(tool("systemd-analyze")).arg("verify").arg(&path).output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success() && stderr.trim().is_empty(), "systemd-analyze verify:\n{stderr}");
+    let (path, unit) = local_unit(dir.path(), "fovea-bridge.service", "fovea-bridge");
+    verify(&path);
     let daemon = std::fs::read_to_string(systemd_dir().join("fovead.service")).unwrap();
     let line = |text: &str, key: &str| {
         text.lines().find(|l| l.starts_with(key)).map(str::to_owned).unwrap_or_default()
@@ -153,15 +153,7 @@ fn the_bridge_unit_verifies_and_shares_the_daemons_memory() {
     for key in ["BindPaths=", "User=", "Group=", "UMask=", "ReadWritePaths="] {
         assert_eq!(line(&unit, key), line(&daemon, key), "bridge and daemon differ in {key}");
     }
-    let out = Command::new(tool("systemd-analyze"))
-        .args(["security", "--offline=yes", "--threshold=20", "--no-pager"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    let overall = text.lines().find(|l| l.contains("Overall exposure level")).unwrap_or_default();
-    println!("{overall}");
-    assert!(out.status.success(), "exposure above 2.0: {overall}");
+    assert_exposure_low(&path);
 }
 
 #[test]
