@@ -212,6 +212,11 @@ fn across_the_link(jpeg: Option<u8>) {
         assert!(st["frames"].as_u64().unwrap() > 5, "remote fovea stat: {stdout}");
     }
     assert_eq!(report["daemon"]["state"], "streaming", "{stdout}");
+    // ... and shows the remote bridge's own counters (fovea.BridgeStats.v1).
+    assert_eq!(report["bridge"]["direction"], "to shared memory", "{stdout}");
+    let carried = report["bridge"]["streams"].as_array().unwrap();
+    let ffov = carried.iter().find(|s| s["stream"] == "ffov").expect("ffov in the bridge stats");
+    assert!(ffov["samples"].as_u64().unwrap() > 30 && ffov["megabytes"].as_f64().unwrap() > 1.0);
     if let Some(mut composite) = composite {
         sender.wait_for("subscribed to fovea/mock0/composite", Duration::from_secs(20));
         let there_composite = subscribe("remote composite", start, || {

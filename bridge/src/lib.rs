@@ -86,6 +86,7 @@ pub const fn type_name(topic: Topic) -> &'static str {
         Topic::Stats => "fovea.Stats.v1",
         Topic::Detections => "fovea.Detections.v1",
         Topic::Tracks => "fovea.Tracks.v1",
+        Topic::Bridge => "fovea.BridgeStats.v1",
     }
 }
 
@@ -294,7 +295,8 @@ pub fn decode(topic: Topic, bytes: &[u8]) -> Result<Option<Message>, CodecError>
         Topic::Stats => Message::Stats(Box::new(decode_message(bytes, name)?)),
         Topic::Detections => Message::Detections(Box::new(decode_message(bytes, name)?)),
         Topic::Tracks => Message::Tracks(Box::new(decode_message(bytes, name)?)),
-        Topic::Ffov | Topic::Roi | Topic::Composite => return Ok(None),
+        // Frames are decoded by decode_frame; a bridge's own statistics stay on its host.
+        Topic::Ffov | Topic::Roi | Topic::Composite | Topic::Bridge => return Ok(None),
     }))
 }
 

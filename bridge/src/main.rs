@@ -22,7 +22,7 @@ use fovea_bridge::{
     JPEG_FRAME_TYPE, Message, Pixels, TOPICS, camera_keys, check_type, decode, decode_frame,
     decode_frame_jpeg, encode_frame, encode_frame_jpeg, encode_message, is_frame, key, type_name,
 };
-use fovea_shm::wire::FrameHeader;
+use fovea_shm::wire::{BRIDGE_STREAMS, BridgeStats, BridgeStream, FrameHeader, bridge_direction};
 use fovea_shm::wire::{DetectionsMsg, RoiPlan, Stats, TracksMsg};
 use fovea_shm::{
     CameraName, FramePublisher, FrameSubscriber, Listens, MessagePublisher, MessageSubscriber, Qos,
@@ -120,6 +120,34 @@ struct Carried {
     encode_ns: u64,
 }
 
+/// The bridge's statistics message: what `report` logs, for `fovea stat` on this host.
+fn bridge_stats(carried: &[(Topic, Carried)], direction: u32, started: Instant) -> BridgeStats {
+    let mut s = BridgeStats {
+        timestamp_ns: fovea_shm_now_ns(),
+        uptime_ns: started.elapsed().as_nanos() as u64,
+        direction,
+        ..BridgeStats::default()
+    };
+    for (topic, c) in carried {
+        if let Some(i) = BRIDGE_STREAMS.iter().position(|&n| n == topic.suffix()) {
+            s.streams[i] = BridgeStream {
+                samples: c.samples,
+                bytes: c.bytes,
+                skipped: c.skipped,
+                refused: c.refused,
+                encode_ns: c.encode_ns,
+            };
+        }
+    }
+    s
+}
+
+/// CLOCK_MONOTONIC nanoseconds, as every timestamp on the wire.
+fn fovea_shm_now_ns() -> u64 {
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 fn report(carried: &[(Topic, Carried)], direction: &str) {
     let parts: Vec<String> = carried
         .iter()
@@ -179,6 +207,8 @@ impl Source {
             Topic::Stats => Self::Stats(shm.stats_subscriber(camera)?),
             Topic::Detections => Self::Detections(shm.detections_subscriber(camera)?),
             Topic::Tracks => Self::Tracks(shm.tracks_subscriber(camera)?),
+            // Not carried: each bridge's statistics stay on its own host.
+            Topic::Bridge => return Err(ShmError::NotFound { service: key(camera, topic) }),
         })
     }
 
@@ -262,6 +292,8 @@ fn to_zenoh(
         "bridging shared memory to zenoh ({})",
         camera_keys(camera)
     );
+    let started = Instant::now();
+    let own_stats = shm.bridge_stats_publisher(camera, Qos::stats(8))?;
     let jpeg = per_stream::<u8>(&a.jpeg, "jpeg", |q| (1..=100).contains(&q))?;
     let max_fps = per_stream::<f64>(&a.max_fps, "max-fps", |f| f.is_finite() && f > 0.0)?;
     let mut last_sent: [Option<Instant>; 3] = [None; 3];
@@ -345,7 +377,9 @@ fn to_zenoh(
         }
         if Instant::now() >= next_report {
             next_report = Instant::now() + Duration::from_secs_f64(a.report);
-            report(&outs.iter().map(|o| (o.0, o.3)).collect::<Vec<_>>(), "to zenoh");
+            let carried: Vec<(Topic, Carried)> = outs.iter().map(|o| (o.0, o.3)).collect();
+            report(&carried, "to zenoh");
+            own_stats.publish(&bridge_stats(&carried, bridge_direction::TO_ZENOH, started))?;
         }
     }
     report(&outs.iter().map(|o| (o.0, o.3)).collect::<Vec<_>>(), "to zenoh (final)");
@@ -497,6 +531,8 @@ fn to_shm(
         detections: None,
         tracks: None,
     };
+    let started = Instant::now();
+    let own_stats = shm.bridge_stats_publisher(camera, Qos::stats(a.max_subscribers))?;
     let mut carried: Vec<(Topic, Carried)> =
         TOPICS.iter().map(|&t| (t, Carried::default())).collect();
     let mut next_report = Instant::now() + Duration::from_secs_f64(a.report);
@@ -533,6 +569,7 @@ fn to_shm(
                 c.refused += refused[i].swap(0, Ordering::Relaxed);
             }
             report(&carried, "to shared memory");
+            own_stats.publish(&bridge_stats(&carried, bridge_direction::TO_SHM, started))?;
         }
     }
     report(&carried, "to shared memory (final)");

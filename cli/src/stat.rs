@@ -77,6 +77,52 @@ struct Report {
     /// Daemon processes seen to start after the first, since this client started.
     restarts: u64,
     daemon: Option<DaemonReport>,
+    /// A `fovea-bridge` of this camera on this host (`None`: none runs).
+    bridge: Option<BridgeReport>,
+}
+
+/// What a `fovea-bridge` on this host carried since it started (`fovea.BridgeStats.v1`).
+#[derive(Debug, serde::Serialize)]
+struct BridgeReport {
+    /// `to zenoh` (the camera host) or `to shared memory` (a remote host).
+    direction: &'static str,
+    streams: Vec<BridgeStreamReport>,
+}
+
+#[derive(Debug, serde::Serialize)]
+struct BridgeStreamReport {
+    stream: &'static str,
+    samples: u64,
+    megabytes: f64,
+    skipped: u64,
+    refused: u64,
+    /// Mean JPEG encoding time per frame (`None`: sent raw).
+    jpeg_ms: Option<f64>,
+}
+
+fn bridge_report(b: &fovea_shm::wire::BridgeStats) -> BridgeReport {
+    use fovea_shm::wire::{BRIDGE_STREAMS, bridge_direction};
+    BridgeReport {
+        direction: if b.direction == bridge_direction::TO_SHM {
+            "to shared memory"
+        } else {
+            "to zenoh"
+        },
+        streams: BRIDGE_STREAMS
+            .iter()
+            .zip(&b.streams)
+            .filter(|(_, s)| s.samples + s.refused + s.skipped > 0)
+            .map(|(&stream, s)| BridgeStreamReport {
+                stream,
+                samples: s.samples,
+                megabytes: s.bytes as f64 / 1e6,
+                skipped: s.skipped,
+                refused: s.refused,
+                jpeg_ms: (s.encode_ns > 0 && s.samples > 0)
+                    .then(|| s.encode_ns as f64 / 1e6 / s.samples as f64),
+            })
+            .collect(),
+    }
 }
 
 /// The daemon's process as this client last saw it, checked every [`PRESENCE_EVERY`].
@@ -232,6 +278,9 @@ pub fn run(
     let (ffov_ok, roi_ok) = (matches!(ffov, Ok(Some(_))), matches!(roi, Ok(Some(_))));
     let subs = [off(ffov, roi_ok, "FFoV")?, off(roi, ffov_ok, "ROI")?];
     let stats = shm.stats_subscriber(camera)?;
+    // A bridge may start later: looked for again at every report.
+    let mut bridge_sub = shm.bridge_stats_subscriber(camera).ok();
+    let mut bridge: Option<fovea_shm::wire::BridgeStats> = None;
     let start = Instant::now();
     let mut windows = [StreamWindow::default(), StreamWindow::default()];
     let mut daemon: Option<Stats> = None;
@@ -260,6 +309,11 @@ pub fn run(
         while let Some(s) = stats.try_next()? {
             daemon = Some(s);
         }
+        if let Some(b) = &bridge_sub {
+            while let Some(s) = b.try_next()? {
+                bridge = Some(s);
+            }
+        }
         let done = stopped(stop) || duration.is_some_and(|d| start.elapsed() >= d);
         // A daemon that died (or came back) is reported at once, not at the next interval.
         let mut changed = false;
@@ -269,6 +323,9 @@ pub fn run(
         }
         if window_start.elapsed() >= interval || done || changed {
             let secs = window_start.elapsed().as_secs_f64().max(1e-9);
+            if bridge_sub.is_none() {
+                bridge_sub = shm.bridge_stats_subscriber(camera).ok();
+            }
             window_start = Instant::now();
             let r = Report {
                 camera: camera.to_string(),
@@ -308,6 +365,7 @@ pub fn run(
                         .then(|| s.inference_p99_ns as f64 / 1e6),
                     detected_frames: s.detected_frames,
                 }),
+                bridge: bridge.as_ref().map(bridge_report),
             };
             print_report(&r, json)?;
         }
@@ -384,6 +442,27 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
         ),
         Some(_) => println!("  inference: no detector configured"),
         None => {}
+    }
+    if let Some(b) = &r.bridge {
+        let parts: Vec<String> = b
+            .streams
+            .iter()
+            .map(|s| {
+                let mut p = format!("{} {} ({:.1} MB", s.stream, s.samples, s.megabytes);
+                if s.skipped > 0 {
+                    p.push_str(&format!(", {} skipped", s.skipped));
+                }
+                if s.refused > 0 {
+                    p.push_str(&format!(", {} refused", s.refused));
+                }
+                if let Some(ms) = s.jpeg_ms {
+                    p.push_str(&format!(", JPEG {ms:.2} ms"));
+                }
+                p.push(')');
+                p
+            })
+            .collect();
+        println!("  bridge {}: {}", b.direction, parts.join(", "));
     }
     Ok(())
 }

@@ -314,6 +314,29 @@ impl Shm {
         self.open_messages(camera, Topic::Tracks)
     }
 
+    /// The publisher of a `fovea-bridge`'s statistics for `camera` on this host.
+    ///
+    /// # Errors
+    /// As [`frame_publisher`](Self::frame_publisher).
+    pub fn bridge_stats_publisher(
+        &self,
+        camera: &CameraName,
+        qos: Qos,
+    ) -> Result<MessagePublisher<crate::wire::BridgeStats>, ShmError> {
+        self.message_publisher(camera, Topic::Bridge, qos)
+    }
+
+    /// A subscriber to the statistics of `camera`'s bridge on this host.
+    ///
+    /// # Errors
+    /// As [`frame_subscriber`](Self::frame_subscriber).
+    pub fn bridge_stats_subscriber(
+        &self,
+        camera: &CameraName,
+    ) -> Result<MessageSubscriber<crate::wire::BridgeStats>, ShmError> {
+        self.open_messages(camera, Topic::Bridge)
+    }
+
     /// Creates (or joins) a fixed-size message service and its publisher and notifier.
     fn message_publisher<T: core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
@@ -479,6 +502,13 @@ impl Shm {
             Topic::Tracks => {
                 let f =
                     b.publish_subscribe::<TracksMsg>().open().map_err(|e| open_err(&name, e))?;
+                describe!(name, &f)
+            }
+            Topic::Bridge => {
+                let f = b
+                    .publish_subscribe::<crate::wire::BridgeStats>()
+                    .open()
+                    .map_err(|e| open_err(&name, e))?;
                 describe!(name, &f)
             }
         })

@@ -23,11 +23,13 @@ pub enum Topic {
     /// Composite frames, the FFoV upsampled with the ROI pasted (`[u8]` +
     /// `fovea.FrameHeader.v1`), published by `fovea composite`, not by the daemon.
     Composite,
+    /// A `fovea-bridge`'s own statistics (`fovea.BridgeStats.v1`), on the host it runs on.
+    Bridge,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 8] = [
         Topic::Ffov,
         Topic::Roi,
         Topic::Plan,
@@ -35,6 +37,7 @@ impl Topic {
         Topic::Detections,
         Topic::Tracks,
         Topic::Composite,
+        Topic::Bridge,
     ];
 
     /// Last component of the service name.
@@ -47,6 +50,7 @@ impl Topic {
             Topic::Detections => "detections",
             Topic::Tracks => "tracks",
             Topic::Composite => "composite",
+            Topic::Bridge => "bridge",
         }
     }
 

@@ -424,6 +424,79 @@ impl TracksMsg {
     }
 }
 
+/// One stream's counters in [`BridgeStats`].
+#[repr(C)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
+#[type_name("fovea.BridgeStream.v1")]
+pub struct BridgeStream {
+    /// Samples carried since the bridge started.
+    pub samples: u64,
+    /// Bytes put on (or taken from) the link, payload only.
+    pub bytes: u64,
+    /// Frames left out by the rate limit (`--max-fps`).
+    pub skipped: u64,
+    /// Samples refused (another wire version, a frame that did not decode or encode).
+    pub refused: u64,
+    /// Time spent compressing frames (`--jpeg`), nanoseconds in all.
+    pub encode_ns: u64,
+}
+
+/// Direction codes in [`BridgeStats::direction`].
+pub mod bridge_direction {
+    /// Shared memory to zenoh (the camera host).
+    pub const TO_ZENOH: u32 = 1;
+    /// Zenoh to shared memory (a remote host).
+    pub const TO_SHM: u32 = 2;
+}
+
+/// Streams in [`BridgeStats::streams`], in this order.
+pub const BRIDGE_STREAMS: [&str; 7] =
+    ["ffov", "roi", "composite", "plan", "stats", "detections", "tracks"];
+
+/// A `fovea-bridge`'s own statistics, the payload of `fovea/<camera>/bridge` on the host it
+/// runs on, published every report interval.
+#[repr(C)]
+#[derive(
+    Debug,
+    Default,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    ZeroCopySend,
+    IntoBytes,
+    FromBytes,
+    Immutable,
+    KnownLayout,
+)]
+#[type_name("fovea.BridgeStats.v1")]
+pub struct BridgeStats {
+    /// When the message was made, CLOCK_MONOTONIC nanoseconds.
+    pub timestamp_ns: u64,
+    /// Time since the bridge started, nanoseconds.
+    pub uptime_ns: u64,
+    /// [`bridge_direction`] code.
+    pub direction: u32,
+    /// Zero.
+    pub reserved0: u32,
+    /// Per stream, in [`BRIDGE_STREAMS`] order.
+    pub streams: [BridgeStream; 7],
+    /// Zero.
+    pub reserved: [u64; 4],
+}
+
 /// Daemon state codes in [`Stats::state`].
 pub mod daemon_state {
     /// Starting up.
@@ -595,6 +668,11 @@ const _: () = {
     assert!(offset_of!(Stats, driver) == 144);
     assert!(offset_of!(Stats, device_format) == 152);
     assert!(offset_of!(Stats, plans_refused) == 156);
+    assert!(size_of::<BridgeStream>() == 40 && align_of::<BridgeStream>() == 8);
+    assert!(size_of::<BridgeStats>() == 336 && align_of::<BridgeStats>() == 8);
+    assert!(offset_of!(BridgeStats, direction) == 16);
+    assert!(offset_of!(BridgeStats, streams) == 24);
+    assert!(offset_of!(BridgeStats, reserved) == 304);
     assert!(offset_of!(Stats, run_id) == 160);
     assert!(size_of::<WireDetection>() == 32 && align_of::<WireDetection>() == 4);
     assert!(offset_of!(WireDetection, score) == 16);
