@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use fovea_system_tests::{Daemon, bin};
+use fovea_system_tests::{Daemon, bin, dir_tag};
 
 const SERVICE_USER: &str = "fovea-svc";
 const PROBE_USER: &str = "fovea-probe";
@@ -83,15 +83,7 @@ struct Layout {
 impl Layout {
     fn new(service: &User) -> Self {
         let dir = tempfile::tempdir().unwrap();
-        let tag: String = dir
-            .path()
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .chars()
-            .filter(char::is_ascii_alphanumeric)
-            .collect();
-        let l = Self { prefix: format!("fou{tag}_"), dir };
+        let l = Self { prefix: format!("fou{}_", dir_tag(&dir)), dir };
         std::fs::set_permissions(l.dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
         for d in ["etc", "run/fovea/iceoryx2", "run/fovea/shm"] {
             std::fs::create_dir_all(l.path(d)).unwrap();

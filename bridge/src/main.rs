@@ -123,7 +123,7 @@ struct Carried {
 /// The bridge's statistics message: what `report` logs, for `fovea stat` on this host.
 fn bridge_stats(carried: &[(Topic, Carried)], direction: u32, started: Instant) -> BridgeStats {
     let mut s = BridgeStats {
-        timestamp_ns: fovea_shm_now_ns(),
+        timestamp_ns: monotonic_ns(),
         uptime_ns: started.elapsed().as_nanos() as u64,
         direction,
         ..BridgeStats::default()
@@ -143,7 +143,7 @@ fn bridge_stats(carried: &[(Topic, Carried)], direction: u32, started: Instant) 
 }
 
 /// CLOCK_MONOTONIC nanoseconds, as every timestamp on the wire.
-fn fovea_shm_now_ns() -> u64 {
+fn monotonic_ns() -> u64 {
     let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }

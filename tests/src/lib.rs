@@ -50,18 +50,22 @@ pub struct Domain {
     prefix: String,
 }
 
+/// The alphanumeric part of a temporary folder's name: unique per folder, usable in an
+/// iceoryx2 prefix.
+pub fn dir_tag(dir: &tempfile::TempDir) -> String {
+    dir.path()
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .chars()
+        .filter(char::is_ascii_alphanumeric)
+        .collect()
+}
+
 impl Domain {
     pub fn new() -> Self {
         let dir = tempfile::tempdir().unwrap();
-        let tag: String = dir
-            .path()
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .chars()
-            .filter(|c| c.is_ascii_alphanumeric())
-            .collect();
-        let prefix = format!("fst{tag}_");
+        let prefix = format!("fst{}_", dir_tag(&dir));
         let root = dir.path().join("iox2");
         std::fs::create_dir_all(&root).unwrap();
         let iceoryx2_config = dir.path().join("iceoryx2.toml");

@@ -308,17 +308,19 @@ pub(super) struct RawFaults {
 }
 
 impl Default for RawFaults {
+    /// The mock's own defaults (no faults).
     fn default() -> Self {
+        let f = fovea_drivers::usb::FaultRates::default();
         Self {
-            seed: 1,
-            timeout: 0.0,
-            truncated: 0.0,
-            corrupt_crc: 0.0,
-            wrong_magic: 0.0,
-            unplug: 0.0,
-            unplug_ms: 200,
-            stall: 0.0,
-            after_frames: 0,
+            seed: f.seed,
+            timeout: f.timeout,
+            truncated: f.truncated,
+            corrupt_crc: f.corrupt_crc,
+            wrong_magic: f.wrong_magic,
+            unplug: f.unplug,
+            unplug_ms: f.unplug_duration.as_millis() as u64,
+            stall: f.stall,
+            after_frames: f.after_frames,
         }
     }
 }
