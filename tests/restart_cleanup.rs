@@ -186,10 +186,12 @@ fn the_running_daemon_removes_a_client_killed_while_attached() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    // Attached once it writes frames.
-    let rec = domain.dir.path().join("rec");
+    // Attached once it writes frames: PNGs in rec/ffov (the folders themselves come first, before
+    // the client has made its node and ports; killed then, a half-made port leaves files that
+    // iceoryx2 cannot clean up).
+    let rec = domain.dir.path().join("rec").join("ffov");
     let start = Instant::now();
-    let writing = || std::fs::read_dir(&rec).map(|d| d.count() > 1).unwrap_or(false);
+    let writing = || std::fs::read_dir(&rec).map(|d| d.count() > 0).unwrap_or(false);
     while !writing() && start.elapsed() < Duration::from_secs(30) {
         std::thread::sleep(Duration::from_millis(50));
     }

@@ -143,7 +143,10 @@ impl Daemon {
     /// Runs `cmd`, which must end up exec'ing fovead in the same process (a wrapper such as
     /// `unshare` or `setpriv` that execs), with its stderr collected and info logging.
     pub fn from_command(mut cmd: Command) -> Self {
-        cmd.stdout(Stdio::null()).stderr(Stdio::piped()).env("FOVEA_LOG", "info");
+        // FOVEA_TEST_LOG sets the daemons' log filter when a failure needs more, e.g.
+        // `info,iceoryx2_bb_loggers=trace` (iceoryx2's own messages).
+        let filter = std::env::var("FOVEA_TEST_LOG").unwrap_or_else(|_| "info".into());
+        cmd.stdout(Stdio::null()).stderr(Stdio::piped()).env("FOVEA_LOG", filter);
         for k in ["NOTIFY_SOCKET", "WATCHDOG_USEC"] {
             if cmd.get_envs().all(|(name, _)| name != k) {
                 cmd.env_remove(k);
