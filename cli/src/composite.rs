@@ -238,6 +238,10 @@ struct KeptRoi {
     pixels: Vec<u8>,
 }
 
+/// ROIs that arrived before their FFoV, kept for it: a few frames' worth, for when the
+/// composite falls behind for a moment and both queues hold several frames.
+const KEPT_ROIS: usize = 4;
+
 /// Runs `fovea composite` until `stop`, the duration, or the daemon's streams fail.
 ///
 /// # Errors
@@ -285,7 +289,7 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
     );
     let mut counts = Counts::default();
     let mut pending: Option<FrameHeader> = None;
-    let mut kept: Option<KeptRoi> = None;
+    let mut kept: std::collections::VecDeque<KeptRoi> = std::collections::VecDeque::new();
     let mut next_report = Instant::now() + Duration::from_secs(1);
     let mut sources: Vec<&dyn fovea_shm::Listens> = vec![&ffov];
     if let Some(r) = &roi {
@@ -311,7 +315,7 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
         // ROIs first: one may complete the pending FFoV.
         let take_rois = |composer: &mut Composer,
                          pending: &mut Option<FrameHeader>,
-                         kept: &mut Option<KeptRoi>,
+                         kept: &mut std::collections::VecDeque<KeptRoi>,
                          counts: &mut Counts|
          -> anyhow::Result<()> {
             let Some(roi) = &roi else { return Ok(()) };
@@ -332,10 +336,11 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
                     Some(p) if h.sequence < p.sequence => counts.unmatched_roi += 1,
                     _ => {
                         // Ahead of the FFoV read so far: keep it for its FFoV.
-                        if kept.is_some() {
+                        if kept.len() == KEPT_ROIS {
+                            kept.pop_front();
                             counts.unmatched_roi += 1;
                         }
-                        *kept = Some(KeptRoi { header: *h, pixels: px.to_vec() });
+                        kept.push_back(KeptRoi { header: *h, pixels: px.to_vec() });
                     }
                 }
             }
@@ -344,6 +349,8 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
         take_rois(&mut composer, &mut pending, &mut kept, &mut counts)?;
         while let Some(f) = ffov.try_next()? {
             let (h, px) = f.parts();
+            // FFoVs queued behind each other: the pending one's ROI may have come meanwhile.
+            take_rois(&mut composer, &mut pending, &mut kept, &mut counts)?;
             if let Some(p) = pending.take() {
                 // No ROI came for it (an ROI period above 1, or the ROI was lost).
                 publish(&composer, &p, None, &mut counts)?;
@@ -351,7 +358,11 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
             let view =
                 View { pixels: px, width: h.width, height: h.height, stride: h.stride as usize };
             composer.set_ffov(view)?;
-            match kept.take() {
+            while kept.front().is_some_and(|k| k.header.sequence < h.sequence) {
+                kept.pop_front();
+                counts.unmatched_roi += 1;
+            }
+            match kept.pop_front() {
                 Some(k) if k.header.sequence == h.sequence => {
                     let view = View {
                         pixels: &k.pixels,
@@ -362,14 +373,12 @@ pub fn run(shm: &Shm, camera: &CameraName, o: &Options, stop: &AtomicBool) -> an
                     composer.paste_roi(view, target_rect(k.header.roi, sensor, size))?;
                     publish(&composer, h, Some(&k.header), &mut counts)?;
                 }
-                Some(k) if k.header.sequence > h.sequence => {
-                    kept = Some(k);
+                Some(k) => {
+                    // Ahead of this FFoV: still waiting for its own.
+                    kept.push_front(k);
                     pending = Some(*h);
                 }
-                other => {
-                    counts.unmatched_roi += u64::from(other.is_some());
-                    pending = Some(*h);
-                }
+                None => pending = Some(*h),
             }
         }
         take_rois(&mut composer, &mut pending, &mut kept, &mut counts)?;
