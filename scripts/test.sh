@@ -55,34 +55,17 @@ step "installing the test tools"
 scripts/setup.sh test
 step "cargo fmt --check"
 cargo fmt --all -- --check
-# Clippy sees every target, the slow tiers' included, whatever tier runs. It runs beside the
-# build and the tests, at the lowest CPU priority (nice 19), so it takes only the CPU they leave
-# idle: a clean build spends long stretches on one crate at a time (tract-core), and most tests
-# wait on frames. It has a target folder of its own ($target_dir/clippy): its check-mode
-# artifacts are not the build's, and one shared folder would make the two wait on its lock.
-# Its result is awaited at the end and fails the run like a failing test.
-target_dir=${CARGO_TARGET_DIR:-target}
-mkdir -p "$target_dir"
-clippy_log="$target_dir/clippy.log"
-step "cargo clippy (every target, every tier): started in the background, log $clippy_log"
-# A process group of its own (job control, just for this job) lets an early exit stop its
-# rustc processes too. Not a session of its own (setsid): with the kernel's autogroup
-# scheduling each session gets an equal share of the CPU whatever its nice value, and clippy
-# then slowed the build down as much as a foreground job would.
-set -m
-CARGO_TARGET_DIR="$target_dir/clippy" nice -n 19 \
-  cargo clippy --workspace --all-targets --locked ${all_features:+--features "$all_features"} -- -D warnings \
-  </dev/null >"$clippy_log" 2>&1 &
-clippy_pid=$!
-set +m
-stop_clippy() {
-  [[ -n "${clippy_pid:-}" ]] || return 0
-  local pgid
-  pgid=$(ps -o pgid= -p "$clippy_pid" | tr -d ' ') || return 0
-  [[ -n "$pgid" && "$pgid" != "$(ps -o pgid= -p $$ | tr -d ' ')" ]] && kill -- "-$pgid" 2>/dev/null
-  return 0
-}
-trap stop_clippy EXIT
+# Clippy lints the workspace's crates while they are compiled for the build and the tests:
+# clippy-driver is the workspace's rustc wrapper (as under `cargo clippy`, which sets the same
+# two variables), so its lints and `-D warnings` apply to every target this run compiles, and
+# the dependencies are compiled once instead of a second time in check mode (a clean CI run
+# spent 36 min on that background check beside a build and tests that took 34). `all` compiles
+# every target of every tier; `quick` and a single tier lint the targets they compile. A lint
+# fails the build step, before any test runs.
+clippy_driver=$(rustup which clippy-driver 2>/dev/null || command -v clippy-driver) ||
+  { echo "test.sh: clippy-driver not found (rustup component add clippy)" >&2; exit 1; }
+export RUSTC_WORKSPACE_WRAPPER=$clippy_driver
+export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
 case "$tier" in
   all)   features=$all_features; select=(--workspace) ;;
@@ -102,22 +85,8 @@ cargo build --workspace --bins --locked "${feature_args[@]}"
 step "cargo test ${select[*]} ${feature_args[*]}"
 tests_rc=0
 cargo test "${select[@]}" --locked --no-fail-fast "${feature_args[@]}" || tests_rc=$?
-
-step "waiting for clippy"
-clippy_rc=0
-wait "$clippy_pid" || clippy_rc=$?
-clippy_pid=""
-if ((clippy_rc)); then
-  cat "$clippy_log" >&2
-  echo "test.sh: cargo clippy failed (exit $clippy_rc; log above, also in $clippy_log)" >&2
-else
-  tail -n 1 "$clippy_log" >&2
-fi
-failed=()
-((tests_rc)) && failed+=("tests (exit $tests_rc)")
-((clippy_rc)) && failed+=("clippy (exit $clippy_rc)")
-if ((${#failed[@]})); then
-  step "FAILED: ${failed[*]}"
+if ((tests_rc)); then
+  step "FAILED: tests (exit $tests_rc)"
   exit 1
 fi
 step "passed"
