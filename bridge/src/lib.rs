@@ -8,6 +8,8 @@
 //! another wire version refuses it instead of misreading it, as iceoryx2 does locally. Byte
 //! views come from `zerocopy`: no copy beyond the one into the zenoh buffer, no `unsafe`.
 
+pub mod ros2;
+
 use fovea_shm::wire::{DetectionsMsg, FrameHeader, RoiPlan, Stats, TracksMsg};
 use fovea_shm::{CameraName, Topic, service_name};
 use zerocopy::{FromBytes, Immutable, IntoBytes};
@@ -48,6 +50,12 @@ pub enum CodecError {
         got: usize,
         /// The type's size.
         need: usize,
+    },
+    /// A pixel format the encoding has no name for.
+    #[error("pixel format {:?} has no encoding here", String::from_utf8_lossy(fourcc))]
+    Format {
+        /// The frame's FourCC.
+        fourcc: [u8; 4],
     },
     /// A JPEG frame that cannot be encoded or decoded, or does not match its header.
     #[error("JPEG: {0}")]

@@ -10,6 +10,11 @@
 //!
 //! Frames go with zenoh's congestion control `Drop` (latest wins on a congested link, like
 //! the shared-memory services), plans, stats, detections and tracks with `Block` (none lost).
+//!
+//! With `--ros2` the camera end also publishes each frame as a ROS 2 `sensor_msgs/msg/Image`
+//! and each ROI frame's window as `sensor_msgs/msg/RegionOfInterest`, on the key expressions
+//! and with the attachments of `rmw_zenoh`, so ROS 2 nodes on zenoh subscribe to them
+//! (`fovea_bridge::ros2`).
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -18,6 +23,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context as _;
 use clap::Parser;
+use fovea_bridge::ros2::{self, RosName};
 use fovea_bridge::{
     JPEG_FRAME_TYPE, Message, Pixels, TOPICS, camera_keys, check_type, decode, decode_frame,
     decode_frame_jpeg, encode_frame, encode_frame_jpeg, encode_message, is_frame, key, type_name,
@@ -69,6 +75,18 @@ struct Args {
     /// (repeatable). Frames in between are skipped (latest wins).
     #[arg(long, value_name = "[STREAM=]FPS")]
     max_fps: Vec<String>,
+    /// Also publish the frames for ROS 2 nodes on zenoh (rmw_zenoh): `sensor_msgs/msg/Image` on
+    /// <namespace>/<camera>/{ffov,roi,composite}/image_raw and each ROI frame's sensor window
+    /// as `sensor_msgs/msg/RegionOfInterest` on <namespace>/<camera>/roi/window. Raw pixels,
+    /// whatever --jpeg says; --max-fps applies.
+    #[arg(long)]
+    ros2: bool,
+    /// ROS 2 domain id of --ros2.
+    #[arg(long, env = "ROS_DOMAIN_ID", default_value_t = 0)]
+    ros_domain: u32,
+    /// ROS 2 namespace of --ros2's topics.
+    #[arg(long, default_value = "/fovea")]
+    ros_namespace: String,
 }
 
 /// Per frame stream (ffov, roi, composite): what `--jpeg` or `--max-fps` set.
@@ -112,7 +130,10 @@ fn stream_slot(topic: Topic) -> Option<usize> {
 #[derive(Debug, Default, Clone, Copy)]
 struct Carried {
     samples: u64,
+    /// On the link: fovea's samples and, with --ros2, the ROS 2 messages made of them.
     bytes: u64,
+    /// ROS 2 messages sent (--ros2): images, and windows for the ROI.
+    ros_messages: u64,
     refused: u64,
     /// Frames left out by --max-fps.
     skipped: u64,
@@ -148,6 +169,19 @@ fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// CLOCK_REALTIME nanoseconds.
+fn realtime_ns() -> u64 {
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Realtime);
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// CLOCK_REALTIME minus CLOCK_MONOTONIC now (read again for every frame, so a clock step by
+/// NTP shows in the next stamp).
+fn realtime_minus_monotonic_ns() -> i64 {
+    let mono = monotonic_ns();
+    realtime_ns() as i64 - mono as i64
+}
+
 fn report(carried: &[(Topic, Carried)], direction: &str) {
     let parts: Vec<String> = carried
         .iter()
@@ -159,6 +193,9 @@ fn report(carried: &[(Topic, Carried)], direction: &str) {
             }
             if c.skipped > 0 {
                 extra.push_str(&format!(", {} skipped by --max-fps", c.skipped));
+            }
+            if c.ros_messages > 0 {
+                extra.push_str(&format!(", {} as ROS 2 messages", c.ros_messages));
             }
             if c.encode_ns > 0 && c.samples > 0 {
                 let ms = c.encode_ns as f64 / 1e6 / c.samples as f64;
@@ -264,6 +301,121 @@ where
     Ok(())
 }
 
+/// One rmw_zenoh-style publisher: its zenoh publisher, GID and sequence number.
+struct RosPublisher {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    gid: [u8; 16],
+    sequence: i64,
+}
+
+impl RosPublisher {
+    /// Publishes one CDR message (zenoh takes the buffer as it is) with its attachment;
+    /// returns the bytes sent.
+    fn put(&mut self, cdr: Vec<u8>) -> Result<u64, String> {
+        self.sequence += 1;
+        let sent = realtime_ns() as i64;
+        let attachment = ros2::attachment(self.sequence, sent, self.gid).to_vec();
+        let len = (cdr.len() + ros2::ATTACHMENT_LEN) as u64;
+        self.publisher.put(cdr).attachment(attachment).wait().map_err(|e| e.to_string())?;
+        Ok(len)
+    }
+}
+
+/// --ros2: the ROS 2 publishers of the frame streams and their graph tokens.
+struct RosOut {
+    /// Per frame stream (ffov, roi, composite): the image publisher.
+    images: Vec<RosPublisher>,
+    /// The ROI's window publisher.
+    window: RosPublisher,
+    /// Kept so the ROS 2 graph sees the node and its publishers while the bridge runs.
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+    frame_id: String,
+    /// Streams whose pixel format has no ROS encoding (warned once).
+    refused_format: [bool; 3],
+}
+
+impl RosOut {
+    fn new(session: &zenoh::Session, a: &Args, camera: &CameraName) -> anyhow::Result<Self> {
+        let ns = RosName::new(&a.ros_namespace).context("--ros-namespace")?;
+        let domain = a.ros_domain;
+        let zid = session.zid();
+        let zid_text = zid.to_string();
+        let node = format!("fovea_bridge_{camera}");
+        let node_id = 0;
+        let mut tokens = vec![ros2::node_token(domain, &zid_text, node_id, &ns, &node)];
+        let mut entity = 0;
+        let mut declare = |parts: &[&str], ty: &ros2::RosType| -> anyhow::Result<RosPublisher> {
+            entity += 1;
+            let topic =
+                ns.join(parts).with_context(|| format!("the ROS 2 topic of camera {camera}"))?;
+            let key = ros2::data_key(domain, &topic, ty);
+            tokens.push(ros2::publisher_token(
+                domain, &zid_text, node_id, entity, &ns, &node, &topic, ty,
+            ));
+            let publisher = session
+                .declare_publisher(key.clone())
+                .congestion_control(CongestionControl::Drop)
+                .express(true)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {key}: {e}"))?;
+            tracing::info!(topic = topic.as_str(), ty = ty.name, key = %key, "ROS 2 publisher");
+            Ok(RosPublisher { publisher, gid: ros2::gid(zid.to_le_bytes(), entity), sequence: 0 })
+        };
+        let cam = camera.as_str();
+        let images = ["ffov", "roi", "composite"]
+            .iter()
+            .map(|s| declare(&[cam, s, "image_raw"], &ros2::IMAGE))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let window = declare(&[cam, "roi", "window"], &ros2::REGION_OF_INTEREST)?;
+        let tokens = tokens
+            .into_iter()
+            .map(|t| {
+                session
+                    .liveliness()
+                    .declare_token(t.clone())
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("declaring the liveliness token {t}: {e}"))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        Ok(Self {
+            images,
+            window,
+            _tokens: tokens,
+            frame_id: cam.to_owned(),
+            refused_format: [false; 3],
+        })
+    }
+
+    /// Publishes frame `h`/`px` of stream `slot` (and the window of a ROI frame); returns the
+    /// messages and bytes sent.
+    fn publish(&mut self, slot: usize, h: &FrameHeader, px: &[u8]) -> Result<(u64, u64), String> {
+        // CLOCK_MONOTONIC capture time as CLOCK_REALTIME, the clock of ROS 2 stamps.
+        let stamp = h.capture_timestamp_ns.saturating_add_signed(realtime_minus_monotonic_ns());
+        // One copy of the pixels, into the message zenoh then sends.
+        let mut image = Vec::with_capacity(px.len() + 64);
+        match ros2::image_cdr(h, px, stamp, &self.frame_id, &mut image) {
+            Ok(()) => {}
+            Err(e @ fovea_bridge::CodecError::Format { .. }) => {
+                if !std::mem::replace(&mut self.refused_format[slot], true) {
+                    tracing::warn!(error = %e, "ROS 2: no image of this stream");
+                }
+                return Ok((0, 0));
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+        let mut bytes = 0;
+        let mut messages = 0;
+        if slot == 1 {
+            let mut window = Vec::new();
+            ros2::region_cdr(&h.roi, &mut window);
+            bytes += self.window.put(window)?;
+            messages += 1;
+        }
+        bytes += self.images[slot].put(image)?;
+        Ok((messages + 1, bytes))
+    }
+}
+
 /// The camera host: shared memory → zenoh.
 fn to_zenoh(
     a: &Args,
@@ -297,6 +449,7 @@ fn to_zenoh(
     let jpeg = per_stream::<u8>(&a.jpeg, "jpeg", |q| (1..=100).contains(&q))?;
     let max_fps = per_stream::<f64>(&a.max_fps, "max-fps", |f| f.is_finite() && f > 0.0)?;
     let mut last_sent: [Option<Instant>; 3] = [None; 3];
+    let mut ros = if a.ros2 { Some(RosOut::new(&session, a, camera)?) } else { None };
     let mut next_open = Instant::now();
     let mut next_report = Instant::now() + Duration::from_secs_f64(a.report);
     let mut scratch = Vec::new();
@@ -343,6 +496,15 @@ fn to_zenoh(
                                 return;
                             }
                             last_sent[i] = Some(now);
+                        }
+                        if let (Some(ros), Some(i)) = (ros.as_mut(), slot) {
+                            match ros.publish(i, h, px) {
+                                Ok((messages, bytes)) => {
+                                    carried.ros_messages += messages;
+                                    carried.bytes += bytes;
+                                }
+                                Err(e) => failed = Some(format!("ROS 2: {e}")),
+                            }
                         }
                         let mut bytes = Vec::new();
                         match quality {
@@ -607,6 +769,7 @@ fn run(a: &Args) -> anyhow::Result<()> {
             .context("installing signal handlers")?;
     }
     let shm_config = ShmConfig { iceoryx2_config: a.iceoryx2_config.clone() };
+    anyhow::ensure!(!(a.to_shm && a.ros2), "--ros2 is for the camera end, not --to-shm");
     if a.to_shm {
         to_shm(a, &shm_config, &camera, &stop, end)
     } else {
