@@ -18,6 +18,13 @@ if [[ "${1:-}" == "test" ]]; then
   command -v useradd >/dev/null || need+=(passwd)            # tests/other_user.rs creates two users
   command -v ip >/dev/null || need+=(iproute2)               # tests/bridge.rs: network namespaces
   command -v setpriv >/dev/null && command -v nsenter >/dev/null || need+=(util-linux)  # and switches to them
+  # The GStreamer element (gst/): headers and pkg-config files to build it, gst-launch-1.0,
+  # videoconvert, pngenc and multifilesink for tests/gstreamer_src.rs.
+  command -v pkg-config >/dev/null || need+=(pkg-config)
+  pkg-config --exists gstreamer-video-1.0 2>/dev/null || need+=(libgstreamer1.0-dev libgstreamer-plugins-base1.0-dev)
+  command -v gst-launch-1.0 >/dev/null || need+=(gstreamer1.0-tools)
+  [[ -e /usr/lib/x86_64-linux-gnu/gstreamer-1.0/libgstvideoconvertscale.so || -e /usr/lib/x86_64-linux-gnu/gstreamer-1.0/libgstvideoconvert.so ]] || need+=(gstreamer1.0-plugins-base)
+  [[ -e /usr/lib/x86_64-linux-gnu/gstreamer-1.0/libgstpng.so && -e /usr/lib/x86_64-linux-gnu/gstreamer-1.0/libgstmultifile.so ]] || need+=(gstreamer1.0-plugins-good)
 fi
 
 if ((${#need[@]})); then

@@ -78,10 +78,10 @@ esac
 feature_args=()
 [[ -n "$features" ]] && feature_args=(--features "$features")
 
-# The system tests start the real binaries: build them first (same features as the tests, so
-# nothing is built twice).
-step "cargo build --workspace --bins"
-cargo build --workspace --bins --locked "${feature_args[@]}"
+# The system tests start the real binaries and load the GStreamer plugin (libgstfovea.so):
+# build them first (same features as the tests, so nothing is built twice).
+step "cargo build --workspace --bins --lib"
+cargo build --workspace --bins --lib --locked "${feature_args[@]}"
 step "cargo test ${select[*]} ${feature_args[*]}"
 tests_rc=0
 cargo test "${select[@]}" --locked --no-fail-fast "${feature_args[@]}" || tests_rc=$?
