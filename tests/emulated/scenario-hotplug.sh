@@ -40,7 +40,8 @@ if grep -q "sensor disconnected; reconnecting" "$FOVEA_LOGS/fovead.log"; then
 else
     emu_log "ERROR: no disconnect line in the fovead log"; fail=1
 fi
-if line=$(grep "sensor reconnected" "$FOVEA_LOGS/fovead.log" | tail -n 1); then
+line=$(grep "sensor reconnected" "$FOVEA_LOGS/fovead.log" | tail -n 1)
+if [ -n "$line" ]; then
     emu_log "fovead logged the reconnect: $line"
 else
     emu_log "ERROR: no reconnect line in the fovead log"; fail=1
