@@ -7,8 +7,10 @@
 #
 #   sudo scripts/bench-link.sh [SECONDS]        default 20 s per configuration
 #
-# Link: RATE (default 20mbit), DELAY (40ms), LOSS (1%) in the environment (with a kernel that
-# lacks netem, the rate alone, through tbf, and the output says so). Needs root, iproute2
+# Link: RATE (default 20mbit), DELAY (40ms), LOSS (1%) in the environment. With a kernel that
+# lacks netem: the rate through tbf, the loss through nftables (`nft`, Debian's nftables), the
+# delay through scripts/delay-relay.py, and the output says so (nftables and ethtool are
+# Debian's packages of those names). Needs root, iproute2
 # and the debug binaries (FOVEA_BIN, default target/debug; `cargo build --workspace --bins`).
 # Only the namespaces' own addresses are used; both are removed at the end.
 set -euo pipefail
@@ -37,13 +39,34 @@ ip -n "$a" addr add 10.231.9.1/24 dev veth-fa; ip -n "$b" addr add 10.231.9.2/24
 for ns in "$a" "$b"; do ip -n "$ns" link set lo up; done
 ip -n "$a" link set veth-fa up; ip -n "$b" link set veth-fb up
 shaping="rate $rate, delay $delay each way, loss $loss each way (netem)"
+relay=""
 if ! tc -n "$a" qdisc add dev veth-fa root netem rate "$rate" delay "$delay" loss "$loss" limit 1000 2>/dev/null; then
-  # Kernels built without sch_netem (this project's 2-core machines: 6.18-fc) can still shape
-  # the rate with a token bucket; delay and loss are then not emulated, and the table says so.
-  echo "bench-link: this kernel has no netem qdisc; shaping the rate only (tbf), no delay, no loss" >&2
+  # Kernels built without sch_netem (this project's 2-core machines: 6.18-fc): the rate through
+  # a token bucket (tbf) on both ends, the loss as packets dropped at random by nftables on both
+  # ends, the delay by a userspace relay (scripts/delay-relay.py) that holds every chunk of the
+  # TCP stream for DELAY in each direction. The table's heading says which.
   tc -n "$a" qdisc add dev veth-fa root tbf rate "$rate" burst 64kbit latency 400ms
   tc -n "$b" qdisc add dev veth-fb root tbf rate "$rate" burst 64kbit latency 400ms
-  shaping="rate $rate each way (tbf; no netem in this kernel, so no delay and no loss)"
+  shaping="rate $rate each way (tbf; no netem in this kernel)"
+  per_mille=$(python3 -c 'import sys; print(round(float(sys.argv[1].rstrip("%")) * 10))' "$loss")
+  if command -v nft >/dev/null && ((per_mille > 0)); then
+    for side in "$a:veth-fa" "$b:veth-fb"; do
+      ns=${side%%:*} dev=${side#*:}
+      # Dropped where they arrive, one rule decision per wire packet: without receive offload
+      # (GRO) nothing merges the packets before the input hook.
+      ip netns exec "$ns" ethtool -K "$dev" tso off gso off gro off >/dev/null 2>&1 ||
+        echo "bench-link: ethtool missing or refused: the loss applies to offload super-packets" >&2
+      ip netns exec "$ns" nft add table inet fovea_loss
+      ip netns exec "$ns" nft add chain inet fovea_loss in '{ type filter hook input priority 0; }'
+      ip netns exec "$ns" nft add rule inet fovea_loss in iifname "$dev" numgen random mod 1000 lt "$per_mille" counter drop
+    done
+    shaping="$shaping, loss $loss each way (nftables drops arriving packets at random)"
+  else
+    shaping="$shaping, no loss (nft missing: apt-get install nftables)"
+  fi
+  delay_ms=$(python3 -c 'import sys; print(float(sys.argv[1].rstrip("ms")))' "$delay")
+  relay="tcp/127.0.0.1:7448"
+  shaping="$shaping, delay $delay each way (a userspace TCP relay: TCP sees only its own hop's round trip)"
 else
   tc -n "$b" qdisc add dev veth-fb root netem rate "$rate" delay "$delay" loss "$loss" limit 1000
 fi
@@ -62,7 +85,13 @@ run() { # name, daemon [streams] section, camera-side bridge options
   # shellcheck disable=SC2086
   ip netns exec "$a" "$bin/fovea-bridge" --iceoryx2-config "$work/a/iceoryx2.toml" --listen tcp/10.231.9.1:7447 --report 1000 $opts 2>"$work/send.log" &
   local s=$!
-  ip netns exec "$b" "$bin/fovea-bridge" --to-shm --iceoryx2-config "$work/b/iceoryx2.toml" --connect tcp/10.231.9.1:7447 --report 1000 2>"$work/recv.log" &
+  local q=""
+  if [[ -n "$relay" ]]; then
+    ip netns exec "$b" python3 scripts/delay-relay.py 127.0.0.1:7448 10.231.9.1:7447 "$delay_ms" "$work" 2>"$work/relay.log" &
+    q=$!
+    sleep 0.5
+  fi
+  ip netns exec "$b" "$bin/fovea-bridge" --to-shm --iceoryx2-config "$work/b/iceoryx2.toml" --connect "${relay:-tcp/10.231.9.1:7447}" --report 1000 2>"$work/recv.log" &
   local r=$!
   sleep 4
   local tx0; tx0=$(ip -n "$a" -s -j link show dev veth-fa | python3 -c 'import json,sys; print(json.load(sys.stdin)[0]["stats64"]["tx"]["bytes"])')
@@ -70,8 +99,8 @@ run() { # name, daemon [streams] section, camera-side bridge options
     --interval "$seconds" --duration "$seconds" --json >"$work/stat.json" 2>"$work/stat.err" || true
   local tx1; tx1=$(ip -n "$a" -s -j link show dev veth-fa | python3 -c 'import json,sys; print(json.load(sys.stdin)[0]["stats64"]["tx"]["bytes"])')
   [[ -n "${KEEP_LOGS:-}" ]] && { mkdir -p "$KEEP_LOGS/$name"; cp "$work"/*.log "$work"/stat.* "$KEEP_LOGS/$name/" 2>/dev/null || true; }
-  kill "$r" "$s" "$d" 2>/dev/null || true
-  wait "$r" "$s" "$d" 2>/dev/null || true
+  kill "$r" "$s" "$d" $q 2>/dev/null || true
+  wait "$r" "$s" "$d" $q 2>/dev/null || true
   python3 - "$name" "$work/stat.json" "$tx0" "$tx1" "$seconds" <<'EOF'
 import json, sys
 name, path, tx0, tx1, secs = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
@@ -101,3 +130,11 @@ run "foveated (FFoV 480x270 + ROI 480x270, 1/8), raw" "" ""
 run "foveated, JPEG 85" "" "--jpeg 85"
 run "full resolution 1920x1080, JPEG 85" "$full" "--jpeg 85"
 run "full resolution 1920x1080, raw" "$full" ""
+if [[ -n "$relay" ]] && command -v nft >/dev/null; then
+  for side in "$a:veth-fa" "$b:veth-fb"; do
+    ns=${side%%:*} dev=${side#*:}
+    dropped=$(ip netns exec "$ns" nft list chain inet fovea_loss in 2>/dev/null | grep -o 'packets [0-9]*' | awk '{s += $2} END {print s + 0}')
+    got=$(ip -n "$ns" -s -j link show dev "$dev" | python3 -c 'import json,sys; print(json.load(sys.stdin)[0]["stats64"]["rx"]["packets"])')
+    echo "loss into $dev: nftables dropped $dropped of the $got packets that arrived"
+  done
+fi
