@@ -34,7 +34,18 @@ wait "$check"
 rc=$?
 cat "$FOVEA_LOGS/check.log"
 fail=0
-[ "$rc" = 0 ] || { emu_log "checker failed (rc=$rc)"; fail=1; }
+if [ "$rc" != 0 ]; then
+    emu_log "checker failed (rc=$rc)"; fail=1
+    # What the next reader needs when the device did not come back: the kernel's view of the
+    # replug, the bus, and where the gadget's threads sleep.
+    echo "----- dmesg (last 30 lines)"; dmesg 2>/dev/null | tail -n 30
+    echo "----- USB devices"; ls /sys/bus/usb/devices/ 2>/dev/null | tr '\n' ' '; echo
+    echo "----- UDC state: $(cat /sys/class/udc/*/state 2>/dev/null)"
+    for _t in /proc/"$GADGET_PID"/task/*; do
+        [ -d "$_t" ] && echo "gadget thread $(cat "$_t/comm" 2>/dev/null): $(cat "$_t/wchan" 2>/dev/null) $(awk '{print $3}' "$_t/stat" 2>/dev/null)"
+    done
+    echo "----- gadget log ($(wc -l < "$FOVEA_LOGS/gadget.log" 2>/dev/null) lines)"
+fi
 if grep -q "sensor disconnected; reconnecting" "$FOVEA_LOGS/fovead.log"; then
     emu_log "fovead logged the disconnect"
 else
