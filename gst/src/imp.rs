@@ -21,7 +21,12 @@ struct State {
     reader: Option<Reader>,
     info: Option<gstreamer_video::VideoInfo>,
     pushed: u64,
+    /// The latency answered to queries: the longest capture-to-push delay seen, with headroom.
+    latency_ns: u64,
 }
+
+/// Latency reported before the first frame: a few frame periods of the default mode.
+const INITIAL_LATENCY_NS: u64 = 100_000_000;
 
 /// The `fovea-src` instance.
 #[derive(Default)]
@@ -173,6 +178,17 @@ impl BaseSrcImpl for FoveaSrc {
         false
     }
 
+    /// A live source: a buffer's time is its capture, already past when it is pushed, so the
+    /// latency is what sinks must wait (else a sink that syncs drops every frame as late).
+    fn query(&self, query: &mut gst::QueryRef) -> bool {
+        if let gst::QueryViewMut::Latency(q) = query.view_mut() {
+            let min = lock(&self.state).latency_ns.max(INITIAL_LATENCY_NS);
+            q.set(true, gst::ClockTime::from_nseconds(min), gst::ClockTime::NONE);
+            return true;
+        }
+        BaseSrcImplExt::parent_query(self, query)
+    }
+
     fn unlock(&self) -> Result<(), gst::ErrorMessage> {
         self.unlocked.store(true, Ordering::Relaxed);
         Ok(())
@@ -221,12 +237,34 @@ impl PushSrcImpl for FoveaSrc {
                 },
                 Err(crossbeam_channel::RecvTimeoutError::Timeout) if waited.elapsed() < timeout => {
                 }
-                Err(_) => {
-                    gst::element_imp_error!(
-                        self,
-                        gst::ResourceError::Read,
-                        ["no frame for {:?} (is fovead running and serving this stream?)", timeout]
-                    );
+                Err(e) => {
+                    let why = lock(&self.state).reader.as_ref().and_then(|r| {
+                        r.failed.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+                    });
+                    match (e, why) {
+                        (_, Some(why)) => gst::element_imp_error!(
+                            self,
+                            gst::ResourceError::Read,
+                            ["reading the stream failed: {}", why]
+                        ),
+                        (crossbeam_channel::RecvTimeoutError::Timeout, None) => {
+                            gst::element_imp_error!(
+                                self,
+                                gst::ResourceError::Read,
+                                [
+                                    "no frame for {:?} (is fovead running and serving this stream?)",
+                                    timeout
+                                ]
+                            )
+                        }
+                        (crossbeam_channel::RecvTimeoutError::Disconnected, None) => {
+                            gst::element_imp_error!(
+                                self,
+                                gst::ResourceError::Read,
+                                ["the shared-memory reader stopped"]
+                            )
+                        }
+                    }
                     return Err(gst::FlowError::Error);
                 }
             }
@@ -241,6 +279,16 @@ impl PushSrcImpl for FoveaSrc {
         let b = copied.buffer.make_mut();
         b.set_offset(h.sequence);
         b.set_pts(pts.map(gst::ClockTime::from_nseconds));
+        // A delay beyond the latency reported so far: report more (with a quarter of headroom).
+        if let (Some(pts), Some(now)) = (pts, running_time(&obj, monotonic_ns())) {
+            let delay = u64::try_from(now).unwrap_or(0).saturating_sub(pts);
+            let mut st = lock(&self.state);
+            if delay > st.latency_ns.max(INITIAL_LATENCY_NS) {
+                st.latency_ns = delay + delay / 4;
+                drop(st);
+                let _ = obj.post_message(gst::message::Latency::builder().src(&*obj).build());
+            }
+        }
         add_meta(b, &h).map_err(|_| gst::FlowError::Error)?;
         lock(&self.state).pushed += 1;
         Ok(CreateSuccess::NewBuffer(copied.buffer))

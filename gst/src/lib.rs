@@ -93,6 +93,8 @@ struct Reader {
     frames: crossbeam_channel::Receiver<Copied>,
     stop: Arc<AtomicBool>,
     dropped: Arc<AtomicU64>,
+    /// Why the reader thread stopped, when it stopped on an error.
+    failed: Arc<std::sync::Mutex<Option<String>>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -218,7 +220,11 @@ fn start_reader(settings: &Settings) -> Result<Reader, String> {
     let (opened_tx, opened_rx) = crossbeam_channel::bounded::<Result<(), String>>(1);
     let stop = Arc::new(AtomicBool::new(false));
     let dropped = Arc::new(AtomicU64::new(0));
-    let (stop2, dropped2) = (Arc::clone(&stop), Arc::clone(&dropped));
+    let failed = Arc::new(std::sync::Mutex::new(None));
+    let (stop2, dropped2, failed2) = (Arc::clone(&stop), Arc::clone(&dropped), Arc::clone(&failed));
+    // The thread's own end of the queue: when the pipeline falls behind, it takes the oldest
+    // frame out, so the queue holds the newest ones (latest wins, as for a shared-memory client).
+    let oldest = rx.clone();
     let thread = std::thread::Builder::new()
         .name("fovea-src".into())
         .spawn(move || {
@@ -238,7 +244,12 @@ fn start_reader(settings: &Settings) -> Result<Reader, String> {
                 let frame = match sub.next(Duration::from_millis(100)) {
                     Ok(Some(f)) => f,
                     Ok(None) => continue,
-                    Err(_) => break,
+                    Err(e) => {
+                        let mut f =
+                            failed2.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                        *f = Some(e.to_string());
+                        break;
+                    }
                 };
                 let (h, px) = frame.parts();
                 let Ok((buffer, info)) = copy_frame(h, px) else {
@@ -249,15 +260,17 @@ fn start_reader(settings: &Settings) -> Result<Reader, String> {
                 drop(frame);
                 match tx.try_send(copied) {
                     Ok(()) => {}
-                    Err(crossbeam_channel::TrySendError::Full(_)) => {
+                    Err(crossbeam_channel::TrySendError::Full(copied)) => {
                         dropped2.fetch_add(1, Ordering::Relaxed);
+                        let _ = oldest.try_recv();
+                        let _ = tx.try_send(copied);
                     }
                     Err(crossbeam_channel::TrySendError::Disconnected(_)) => break,
                 }
             }
         })
         .map_err(|e| format!("starting the reader thread: {e}"))?;
-    let reader = Reader { frames: rx, stop, dropped, thread: Some(thread) };
+    let reader = Reader { frames: rx, stop, dropped, failed, thread: Some(thread) };
     match opened_rx.recv_timeout(Duration::from_secs(10)) {
         Ok(Ok(())) => Ok(reader),
         Ok(Err(e)) => Err(e),
