@@ -158,7 +158,9 @@ fn ros2_images_and_windows_decode_independently_and_match_the_daemons_frames() {
         assert_eq!(w["height"], h.roi.height, "{w}");
         assert_eq!(w["do_rectify"], false, "{w}");
     }
-    assert!(paired >= SAMPLES / 2, "only {paired} windows matched an ROI image");
+    // All but the first or last (the subscription may start between a window and its image)
+    // and one more a busy machine may drop (congestion control Drop).
+    assert!(paired + 2 >= SAMPLES, "only {paired} of {SAMPLES} windows matched an ROI image");
 
     // The graph: the node and its four publishers as liveliness tokens.
     let tokens: Vec<String> = report["tokens"]
