@@ -22,14 +22,13 @@ const WINDOW: &str = "/fovea/mock0/roi/window";
 
 /// CLOCK_MONOTONIC nanoseconds, the clock of every frame header.
 fn monotonic_ns() -> i128 {
-    let t = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
-    i128::from(t.tv_sec) * 1_000_000_000 + i128::from(t.tv_nsec)
+    i128::from(fovea_drivers::clock::monotonic_ns())
 }
 
 /// CLOCK_REALTIME nanoseconds, the clock of ROS 2 stamps.
 fn realtime_ns() -> i128 {
-    let t = rustix::time::clock_gettime(rustix::time::ClockId::Realtime);
-    i128::from(t.tv_sec) * 1_000_000_000 + i128::from(t.tv_nsec)
+    let since_epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap();
+    since_epoch.as_nanos() as i128
 }
 
 #[test]
