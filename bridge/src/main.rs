@@ -321,17 +321,6 @@ impl RosPublisher {
     }
 }
 
-/// `name` as one part of a ROS name: `-` and other characters ROS refuses become `_`, and a
-/// leading digit gets a `c` in front (`mock0` stays, `cam-2` is `cam_2`, `2a` is `c2a`).
-fn ros_part(name: &str) -> String {
-    let mut p: String =
-        name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
-    if p.starts_with(|c: char| c.is_ascii_digit()) {
-        p.insert(0, 'c');
-    }
-    p
-}
-
 /// --ros2: the ROS 2 publishers of the frame streams and their graph tokens.
 struct RosOut {
     /// Per frame stream (ffov, roi, composite): the image publisher.
@@ -351,7 +340,10 @@ impl RosOut {
         let domain = a.ros_domain;
         let zid = session.zid();
         let zid_text = zid.to_string();
-        let node = format!("fovea_bridge_{camera}");
+        // A camera name may hold '-' or start with a digit, which ROS names may not.
+        let cam = ros2::name_part(camera.as_str());
+        let cam = cam.as_str();
+        let node = format!("fovea_bridge_{cam}");
         let node_id = 0;
         let mut tokens = vec![ros2::node_token(domain, &zid_text, node_id, &ns, &node)];
         let mut entity = 0;
@@ -372,9 +364,6 @@ impl RosOut {
             tracing::info!(topic = topic.as_str(), ty = ty.name, key = %key, "ROS 2 publisher");
             Ok(RosPublisher { publisher, gid: ros2::gid(zid.to_le_bytes(), entity), sequence: 0 })
         };
-        // A camera name may hold '-' or start with a digit, which ROS names may not.
-        let cam = ros_part(camera.as_str());
-        let cam = cam.as_str();
         let images = ["ffov", "roi", "composite"]
             .iter()
             .map(|s| declare(&[cam, s, "image_raw"], &ros2::IMAGE))
@@ -788,20 +777,5 @@ fn run(a: &Args) -> anyhow::Result<()> {
     } else {
         let shm = Shm::new("fovea_bridge", &shm_config)?;
         to_zenoh(a, &shm, &camera, &stop, end)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::ros_part;
-
-    #[test]
-    fn camera_names_become_ros_name_parts() {
-        assert_eq!(ros_part("mock0"), "mock0");
-        assert_eq!(ros_part("cam-2"), "cam_2");
-        assert_eq!(ros_part("2a"), "c2a");
-        for name in ["mock0", "cam-2", "2a", "a.b"] {
-            assert!(fovea_bridge::ros2::RosName::new(&ros_part(name)).is_ok(), "{name}");
-        }
     }
 }

@@ -118,6 +118,17 @@ impl RosName {
     }
 }
 
+/// `name` as one part of a ROS name: characters ROS refuses become `_`, and a leading digit
+/// gets a `c` in front (`mock0` stays, `cam-2` is `cam_2`, `2a` is `c2a`).
+pub fn name_part(name: &str) -> String {
+    let mut p: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
+    if p.starts_with(|c: char| c.is_ascii_digit()) {
+        p.insert(0, 'c');
+    }
+    p
+}
+
 /// The key expression rmw_zenoh publishes `topic` of type `ty` on in `domain`.
 pub fn data_key(domain: u32, topic: &RosName, ty: &RosType) -> String {
     format!("{domain}/{}/{}/{}", &topic.as_str()[1..], ty.dds_name, ty.hash)
@@ -358,6 +369,12 @@ mod tests {
         assert!(t.starts_with("@ros2_lv/0/abc/0/1/MP/%/%fovea/bridge/%fovea%mock0%roi%image_raw/"));
         for bad in ["", "/", "a//b", "a/", "1a", "a-b", "a b"] {
             assert!(RosName::new(bad).is_err(), "{bad:?}");
+        }
+        assert_eq!(name_part("mock0"), "mock0");
+        assert_eq!(name_part("cam-2"), "cam_2");
+        assert_eq!(name_part("2a"), "c2a");
+        for name in ["mock0", "cam-2", "2a", "a.b"] {
+            assert!(RosName::new(&name_part(name)).is_ok(), "{name}");
         }
     }
 }
