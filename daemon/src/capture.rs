@@ -288,8 +288,12 @@ impl CaptureStage {
         let started = monotonic_ns();
         let mut delay = Duration::from_millis(20);
         let mut attempts = 0u32;
+        // While the sensor stays away, say why every 10 s (the first time after 1 s), so that
+        // an outage that does not end shows what the driver sees.
+        let mut next_report = started + 1_000_000_000;
         while !self.shutdown.is_requested() {
-            self.shared.beat(Stage::Capture, monotonic_ns());
+            let now = monotonic_ns();
+            self.shared.beat(Stage::Capture, now);
             attempts += 1;
             match self.sensor.reconnect() {
                 Ok(()) => {
@@ -298,7 +302,13 @@ impl CaptureStage {
                     self.shared.state.store(daemon_state::STREAMING, Ordering::Relaxed);
                     return;
                 }
-                Err(e) if e.kind() == ErrorKind::Disconnected => {}
+                Err(e) if e.kind() == ErrorKind::Disconnected => {
+                    if now >= next_report {
+                        let s = (now - started) / 1_000_000_000;
+                        tracing::info!(attempts, error = %e, "sensor still absent after {s} s");
+                        next_report = now + 10_000_000_000;
+                    }
+                }
                 Err(e) => tracing::warn!(error = %e, "reconnect attempt failed"),
             }
             std::thread::sleep(delay);

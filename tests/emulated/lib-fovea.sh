@@ -8,6 +8,7 @@
 #                      $FOVEA_LOGS/fovead.log), waits for its first published frame;
 #                      sets $FOVEAD_PID
 #   fovea_down         SIGTERM to fovead and the gadget, prints the tails of their logs
+#                      (fovead's without its periodic stats lines, and the newest of those)
 #   wait_for_line FILE TEXT SECONDS
 #
 # Scene options shared by the gadget and the checker: $FOVEA_SCENE.
@@ -64,7 +65,12 @@ fovea_down() {
         kill -TERM "$_p" 2>/dev/null || true
         wait "$_p" 2>/dev/null || true
     done
-    echo "----- fovead log (last 25 lines)"; tail -n 25 "$FOVEA_LOGS/fovead.log" 2>/dev/null
+    # The periodic stats lines would fill the tail during a long outage: the other lines
+    # (warnings, reconnect attempts) first, then the newest stats line.
+    echo "----- fovead log (last 25 lines other than stats)"
+    grep -v ' | ffov ' "$FOVEA_LOGS/fovead.log" 2>/dev/null | tail -n 25
+    echo "----- fovead's newest stats line"
+    grep ' | ffov ' "$FOVEA_LOGS/fovead.log" 2>/dev/null | tail -n 1
     echo "----- fovea-gadget log (last 15 lines)"; tail -n 15 "$FOVEA_LOGS/gadget.log" 2>/dev/null
     echo "-----"
 }

@@ -37,6 +37,14 @@ fi
 for b in fovead fovea fovea-gadget fovea-emu-check fovea-v4l2-ctl; do
     [ -x "$bin_dir/$b" ] || { echo "run.sh: error: $bin_dir/$b missing" >&2; exit 3; }
 done
+# The guest runs no udevd: a libusb built with its udev backend would never see the replugged
+# gadget (the hot-plug scenario then waits out its timeout). .cargo/config.toml keeps libudev
+# out of every build; say so plainly if a binary links it anyway.
+if ldd "$bin_dir/fovead" 2>/dev/null | grep -q 'libudev'; then
+    echo "run.sh: error: $bin_dir/fovead links libudev: its libusb was built with the udev backend," \
+        "which learns of plugged devices only from udevd (see .cargo/config.toml, LIBUDEV_NO_PKG_CONFIG)" >&2
+    exit 3
+fi
 
 "$here/setup.sh" "$cache_dir"
 mkdir -p "$cache_dir/logs" "$cache_dir/bin"
