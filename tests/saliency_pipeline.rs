@@ -217,6 +217,36 @@ fn the_shipped_daemon_detects_tracks_and_plans_on_objects() {
         serde_json::from_slice(&std::fs::read(snap.path().join("snapshot.json")).unwrap()).unwrap();
     assert!(!json["detections"].as_array().unwrap().is_empty(), "{json}");
     assert!(json["tracks"].is_array(), "{json}");
+    // Everything drawn was computed from the frame it is drawn on.
+    let seq = json["sequence"].as_u64().expect("snapshot.json names its sequence");
+    for f in json["frames"].as_array().unwrap() {
+        assert_eq!(f["sequence"].as_u64(), Some(seq), "{json}");
+    }
+    assert_eq!(json["detections_sequence"].as_u64(), Some(seq), "{json}");
+    assert_eq!(json["tracks_sequence"].as_u64(), Some(seq), "{json}");
+    // ... so the confident boxes lie on the scene's objects of that frame.
+    scene.ground_truth((seq as i64 + offset) as u64, &mut gt);
+    let (mut confident, mut on_object) = (0, 0);
+    for d in json["detections"].as_array().unwrap() {
+        if d["score"].as_f64().unwrap() < 0.5 {
+            continue;
+        }
+        let b: Vec<f32> =
+            d["box"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+        confident += 1;
+        let hit = gt.iter().any(|g| {
+            let (cx, cy) = (g.bbox.x + g.bbox.w / 2.0, g.bbox.y + g.bbox.h / 2.0);
+            let (w, h) = (g.bbox.w.max(MIN_BOX_SENSOR), g.bbox.h.max(MIN_BOX_SENSOR));
+            iou([b[0], b[1], b[2], b[3]], [cx - w / 2.0, cy - h / 2.0, cx + w / 2.0, cy + h / 2.0])
+                >= 0.5
+        });
+        on_object += usize::from(hit);
+    }
+    assert!(confident > 0, "{json}");
+    assert!(
+        on_object * 10 >= confident * 8,
+        "{on_object} of {confident} confident snapshot boxes on an object of frame {seq}"
+    );
 
     let (status, log) = daemon.terminate(Duration::from_secs(10));
     assert!(status.success(), "{log}");

@@ -11,7 +11,51 @@ use fovea_shm::{CameraName, DetectionsMsg, FrameHeader, Shm, Topic, TracksMsg, w
 use crate::common::{HeaderRecord, now_ns, open_frames, stopped};
 use crate::image::{draw_rect, packed, to_rgb, write_png};
 
+/// FFoV and ROI frames held while waiting for the detections of one of them: the detector
+/// takes a few frame periods (up to about 10 on a busy machine), so its newest message belongs
+/// to a frame that many sequences old.
+const HOLD_FRAMES: usize = 32;
+/// Memory the held frames may take together (a 200 MP profile's 4096x3072 RGB frames are
+/// 37.7 MB each).
+const HOLD_BYTES: usize = 512 << 20;
+
+/// Frames copied out of shared memory, newest last, at most `cap` of them.
+struct Held {
+    frames: std::collections::VecDeque<(FrameHeader, Vec<u8>, u64)>,
+    cap: usize,
+}
+
+impl Held {
+    fn new() -> Self {
+        Self { frames: std::collections::VecDeque::new(), cap: HOLD_FRAMES }
+    }
+
+    fn push(&mut self, h: FrameHeader, px: &[u8]) {
+        self.cap = (HOLD_BYTES / px.len().max(1)).clamp(2, HOLD_FRAMES);
+        while self.frames.len() >= self.cap {
+            self.frames.pop_front();
+        }
+        self.frames.push_back((h, px.to_vec(), now_ns()));
+    }
+
+    fn get(&self, sequence: u64) -> Option<&(FrameHeader, Vec<u8>, u64)> {
+        self.frames.iter().rev().find(|(h, _, _)| h.sequence == sequence)
+    }
+}
+
+/// Keeps the newest `n` messages.
+fn keep<T>(v: &mut std::collections::VecDeque<T>, m: T, n: usize) {
+    if v.len() >= n {
+        v.pop_front();
+    }
+    v.push_back(m);
+}
+
 /// Runs `fovea snapshot`.
+///
+/// Everything drawn belongs to one frame: the FFoV and ROI of one sequence and, when the
+/// daemon runs a detector, the detections and tracks computed from that same FFoV (the newest
+/// sequence for which all four are at hand).
 pub fn run(
     shm: &Shm,
     camera: &CameraName,
@@ -25,70 +69,82 @@ pub fn run(
     // Detections and tracks exist only when the daemon runs a detector.
     let dets = shm.detections_subscriber(camera).ok();
     let tracks = shm.tracks_subscriber(camera).ok();
-    let mut det_msgs: Vec<DetectionsMsg> = Vec::new();
-    let mut track_msgs: Vec<TracksMsg> = Vec::new();
-    // Recent FFoV frames, copied out, until an ROI of the same sequence arrives.
-    let mut held: Vec<(FrameHeader, Vec<u8>, u64)> = Vec::new();
+    let mut det_msgs: std::collections::VecDeque<DetectionsMsg> = Default::default();
+    let mut track_msgs: std::collections::VecDeque<TracksMsg> = Default::default();
+    let (mut ffovs, mut rois) = (Held::new(), Held::new());
     let start = Instant::now();
     while start.elapsed() < timeout && !stopped(stop) {
         wait_any(&[&ffov, &roi], Duration::from_millis(100))?;
+        while let Some(f) = ffov.try_next()? {
+            let (h, px) = f.parts();
+            ffovs.push(*h, px);
+        }
+        while let Some(r) = roi.try_next()? {
+            let (h, px) = r.parts();
+            rois.push(*h, px);
+        }
         if let Some(d) = &dets {
             while let Some(m) = d.try_next()? {
-                det_msgs.push(m);
-                if det_msgs.len() > 8 {
-                    det_msgs.remove(0);
-                }
+                keep(&mut det_msgs, m, HOLD_FRAMES);
             }
         }
         if let Some(t) = &tracks {
             while let Some(m) = t.try_next()? {
-                track_msgs.push(m);
-                if track_msgs.len() > 8 {
-                    track_msgs.remove(0);
-                }
+                keep(&mut track_msgs, m, HOLD_FRAMES);
             }
         }
-        while let Some(f) = ffov.try_next()? {
-            let (h, px) = f.parts();
-            held.push((*h, px.to_vec(), now_ns()));
-            if held.len() > 4 {
-                held.remove(0);
+        let pair = |s: u64| ffovs.get(s).zip(rois.get(s));
+        let newest_pair = || rois.frames.iter().rev().find_map(|(h, _, _)| pair(h.sequence));
+        if dets.is_none() && tracks.is_none() {
+            // No detector: the newest sequence of which both frames are here.
+            if let Some((f, r)) = newest_pair() {
+                return write(out, f, r, None, None);
+            }
+            continue;
+        }
+        // The newest detections whose frame (and, with a tracker, tracks) are at hand.
+        for d in det_msgs.iter().rev() {
+            let t = track_msgs.iter().rev().find(|t| t.sequence == d.sequence);
+            if tracks.is_some() && t.is_none() {
+                continue;
+            }
+            if let Some((f, r)) = pair(d.sequence) {
+                return write(out, f, r, Some(d), t);
             }
         }
-        while let Some(r) = roi.try_next()? {
-            let (rh, rpx) = r.parts();
-            let Some((fh, fpx, freceived)) =
-                held.iter().find(|(h, _, _)| h.sequence == rh.sequence)
-            else {
-                continue;
-            };
-            // The newest detections and tracks at or before this frame.
-            let d = det_msgs.iter().rev().find(|m| m.sequence <= rh.sequence);
-            let t = track_msgs.iter().rev().find(|m| m.sequence <= rh.sequence);
-            // With a detector running, wait (up to half the timeout) for a pair that has
-            // detections and tracks to draw: the first messages arrive a few frames late.
-            let missing = (dets.is_some() && d.is_none()) || (tracks.is_some() && t.is_none());
-            if missing && start.elapsed() < timeout / 2 {
-                continue;
-            }
-            return write(out, fh, fpx, *freceived, rh, rpx, now_ns(), d, t);
+        // Only tracks (a daemon that publishes no detections): the same for them.
+        if dets.is_none()
+            && let Some((t, (f, r))) =
+                track_msgs.iter().rev().find_map(|t| pair(t.sequence).map(|p| (t, p)))
+        {
+            return write(out, f, r, None, Some(t));
+        }
+        // After half the wait, the frames without boxes rather than nothing: the detector has
+        // published nothing yet, or only for frames older than those held.
+        if start.elapsed() > timeout / 2
+            && let Some((f, r)) = newest_pair()
+        {
+            tracing::warn!(
+                detections = det_msgs.len(),
+                held = ffovs.frames.len(),
+                "no detections for any held frame; the snapshot has no boxes"
+            );
+            return write(out, f, r, None, None);
         }
     }
     bail!("no FFoV and ROI frame of the same sequence within {timeout:?}");
 }
 
-#[allow(clippy::too_many_arguments)]
+type HeldFrame = (FrameHeader, Vec<u8>, u64);
+
 fn write(
     out: &Path,
-    fh: &FrameHeader,
-    fpx: &[u8],
-    freceived: u64,
-    rh: &FrameHeader,
-    rpx: &[u8],
-    rreceived: u64,
+    (fh, fpx, freceived): &HeldFrame,
+    (rh, rpx, rreceived): &HeldFrame,
     dets: Option<&DetectionsMsg>,
     tracks: Option<&TracksMsg>,
 ) -> anyhow::Result<()> {
+    let (freceived, rreceived) = (*freceived, *rreceived);
     let (ffov, ch) = packed(fh.width, fh.height, fh.stride, fh.pixel_format, fpx)?;
     let mut annotated = to_rgb(&ffov, ch);
     // The ROI's sensor window in FFoV pixels.
@@ -160,7 +216,10 @@ fn write(
                 .collect()
         })
         .unwrap_or_default();
+    // Which frame everything drawn was computed from: the FFoV and ROI share `sequence`;
+    // the detections and tracks say theirs (the same one whenever they are drawn).
     let doc = serde_json::json!({
+        "sequence": fh.sequence,
         "frames": headers,
         "detections_sequence": dets.map(|d| d.sequence),
         "detections": detections,
