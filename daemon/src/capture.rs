@@ -1,9 +1,9 @@
 //! The capture stage: the sensor writes each frame straight into a loaned shared-memory sample,
 //! the thread fills in the header and sends it.
 //!
-//! Per frame: one loan per stream (zeroed by iceoryx2), the driver's write into it (for USB, the
-//! kernel's copy out of its transfer buffer), a header of 192 bytes, send, notify. No frame
-//! buffer of the daemon's own exists.
+//! Per frame: one loan per stream (not zeroed: `fovea_shm::uninit`), the driver's write of
+//! every byte into it (for USB, the kernel's copy out of its transfer buffer), a header of 192
+//! bytes, send, notify. No frame buffer of the daemon's own exists.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

@@ -403,6 +403,12 @@ pub fn run_with(
         budget = config::resolved_budget(&streams, info.width, info.height),
         "sensor configured"
     );
+    if fovea_shm::uninit::POISONED {
+        tracing::info!(
+            poison = format!("{:#04x}", fovea_shm::uninit::POISON),
+            "debug build: every frame loan is poisoned before the driver writes it"
+        );
+    }
 
     let detector = match &config.detector {
         Some(d) => {

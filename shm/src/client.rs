@@ -15,12 +15,12 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::error::ShmError;
 use crate::services::{CameraName, Qos, Topic, parse_service_name, service_name};
+use crate::uninit;
 use crate::wire::{DetectionsMsg, FrameHeader, RoiPlan, Stats, TracksMsg};
 
 /// Where iceoryx2 keeps its resources.
@@ -663,8 +663,11 @@ pub struct FramePublisher {
 }
 
 impl FramePublisher {
-    /// Loans a sample of `len` payload bytes from shared memory. The payload starts zeroed and
-    /// the header at its default; write both, then [`FrameLoan::send`].
+    /// Loans a sample of `len` payload bytes from shared memory, the header at its default.
+    /// The payload is **not zeroed** (it holds an earlier frame's bytes, or [`POISON`] in debug
+    /// builds): write every byte of it and the header, then [`FrameLoan::send`].
+    ///
+    /// [`POISON`]: crate::uninit::POISON
     ///
     /// # Errors
     /// [`ShmError::TooLarge`] beyond the size the publisher was made for, or
@@ -673,8 +676,11 @@ impl FramePublisher {
         if len > self.max_len {
             return Err(ShmError::TooLarge { service: self.name.clone(), len, max: self.max_len });
         }
-        let sample =
-            self.publisher.loan_slice(len).map_err(|e| transfer_err(&self.name, "loan", e))?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| transfer_err(&self.name, "loan", e))?;
+        uninit::poison(&mut sample);
         Ok(FrameLoan { sample, publisher: self })
     }
 
@@ -698,11 +704,19 @@ impl FramePublisher {
     }
 }
 
-/// A loaned frame sample, written in place.
-#[derive(Debug)]
+/// A loaned frame sample, written in place. Dropping it unsent returns it to the pool.
 pub struct FrameLoan<'a> {
-    sample: SampleMut<ipc::Service, [u8], FrameHeader>,
+    sample: uninit::UninitSample,
     publisher: &'a FramePublisher,
+}
+
+impl std::fmt::Debug for FrameLoan<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FrameLoan")
+            .field("service", &self.publisher.name)
+            .field("len", &self.sample.payload().len())
+            .finish()
+    }
 }
 
 impl FrameLoan<'_> {
@@ -711,9 +725,9 @@ impl FrameLoan<'_> {
         self.sample.user_header_mut()
     }
 
-    /// The pixels, in shared memory.
+    /// The pixels, in shared memory: not zeroed (see [`FramePublisher::loan`]); write them all.
     pub fn payload_mut(&mut self) -> &mut [u8] {
-        self.sample.payload_mut()
+        uninit::payload_mut(&mut self.sample)
     }
 
     /// Sends the sample to every subscriber and wakes their listeners. Returns how many
@@ -723,7 +737,9 @@ impl FrameLoan<'_> {
     /// [`ShmError::Transfer`].
     pub fn send(self) -> Result<usize, ShmError> {
         let p = self.publisher;
-        let n = self.sample.send().map_err(|e| transfer_err(&p.name, "send", e))?;
+        let n = uninit::assume_written(self.sample)
+            .send()
+            .map_err(|e| transfer_err(&p.name, "send", e))?;
         p.notifier.notify().map_err(|e| transfer_err(&p.name, "notify", e))?;
         Ok(n)
     }

@@ -13,6 +13,7 @@
 //!   QoS.
 //! - [`client`]: [`Shm`] (a node), publishers for the daemon and subscribers for clients.
 //! - [`admin`]: dead-node cleanup and service listing.
+//! - [`uninit`]: frame loans without iceoryx2's zero-fill (the crate's one `unsafe` module).
 //!
 //! # Example: receive frames zero-copy
 //! ```no_run
@@ -33,6 +34,7 @@ pub mod client;
 mod error;
 pub mod ownership;
 pub mod services;
+pub mod uninit;
 pub mod wire;
 
 pub use client::{

@@ -38,6 +38,34 @@ fn isolated() -> (Domain, ShmConfig) {
     (Domain { _dir: dir, prefix }, ShmConfig::from_file(path))
 }
 
+/// Loans are not zeroed: a byte the writer leaves alone arrives as it was in the sample, which
+/// in a debug build is always the poison, never an earlier frame's byte.
+#[test]
+fn an_unwritten_byte_arrives_as_poison_in_debug_builds() {
+    let (_dir, cfg) = isolated();
+    let cam = CameraName::new("cam0").unwrap();
+    let daemon = Shm::new("daemon", &cfg).unwrap();
+    let publisher = daemon.frame_publisher(&cam, Topic::Roi, Qos::frames(1), 4096).unwrap();
+    let client = Shm::new("client", &cfg).unwrap();
+    let sub = client.frame_subscriber(&cam, Topic::Roi).unwrap();
+    // More frames than the publisher has samples: the later loans are recycled ones.
+    for seq in 0..20u64 {
+        let mut loan = publisher.loan(4096).unwrap();
+        let px = loan.payload_mut();
+        let written = if seq % 2 == 0 { 4096 } else { 1000 };
+        px[..written].fill(seq as u8 + 1);
+        loan.header_mut().sequence = seq;
+        loan.send().unwrap();
+        let frame = sub.next(Duration::from_secs(1)).unwrap().expect("a frame");
+        let px = frame.pixels();
+        assert!(px[..written].iter().all(|&b| b == seq as u8 + 1));
+        if fovea_shm::uninit::POISONED {
+            let stale = px[written..].iter().filter(|&&b| b != fovea_shm::uninit::POISON).count();
+            assert_eq!(stale, 0, "frame {seq}: {stale} unwritten bytes are not the poison");
+        }
+    }
+}
+
 #[test]
 fn frames_plans_and_stats_round_trip() {
     let (_dir, cfg) = isolated();
@@ -66,7 +94,12 @@ fn frames_plans_and_stats_round_trip() {
 
     for seq in 0..3u64 {
         let mut loan = publisher.loan(600).unwrap();
-        assert!(loan.payload_mut().iter().all(|&b| b == 0), "loans start zeroed");
+        if fovea_shm::uninit::POISONED {
+            assert!(
+                loan.payload_mut().iter().all(|&b| b == fovea_shm::uninit::POISON),
+                "debug builds poison every loan"
+            );
+        }
         loan.payload_mut().fill(seq as u8 + 1);
         let h = loan.header_mut();
         h.set_camera("cam0");

@@ -297,7 +297,9 @@ impl SinkError {
 /// samples; tests use [`VecSink`].
 pub trait FrameSink {
     /// A writable buffer of exactly `len` bytes for the next frame of `stream`. Asking again
-    /// before the frame completes discards the earlier buffer.
+    /// before the frame completes discards the earlier buffer. Its contents are unspecified
+    /// (the daemon's loans are not zeroed: an earlier frame's bytes, or poison in debug
+    /// builds): a driver writes **every byte** of a frame it completes.
     ///
     /// # Errors
     /// [`SinkError`] when no buffer of that size can be provided.
