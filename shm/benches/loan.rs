@@ -26,6 +26,9 @@ use std::time::Duration;
 
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, Topic};
 
+#[path = "../tests/support/domain.rs"]
+mod domain;
+
 type Res<T> = Result<T, Box<dyn Error + Send + Sync>>;
 
 /// CPU time of the calling thread (user and kernel, page faults included), ns.
@@ -99,9 +102,8 @@ fn median(v: &mut [u64]) -> f64 {
     if v.is_empty() { 0.0 } else { v[v.len() / 2] as f64 / 1000.0 }
 }
 
-fn run_size(config: &std::path::Path, size: usize, args: &Args) -> Res<[Times; 3]> {
-    let shm_config = ShmConfig::from_file(config);
-    let shm = Shm::new("bench_loan_tx", &shm_config)?;
+fn run_size(shm_config: &ShmConfig, size: usize, args: &Args) -> Res<[Times; 3]> {
+    let shm = Shm::new("bench_loan_tx", shm_config)?;
     let camera = CameraName::new(&format!("loan{size}"))?;
     let publisher = shm.frame_publisher(&camera, Topic::Roi, Qos::frames(1), size)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -170,7 +172,7 @@ fn human(bytes: usize) -> String {
 
 fn main() -> Res<()> {
     let args = parse_args()?;
-    let domain = Domain::new()?;
+    let (_domain, config) = domain::isolated();
     println!(
         "loan: {} frames per size and loan (+{} warm-up), CPU time of the publishing thread, medians in µs",
         args.frames, args.warmup
@@ -186,7 +188,7 @@ fn main() -> Res<()> {
     println!("{}", "-".repeat(92));
     for &size in &args.sizes {
         eprintln!("measuring {} ...", human(size));
-        let [mut u, mut z, mut n] = run_size(&domain.config, size, &args)?;
+        let [mut u, mut z, mut n] = run_size(&config, size, &args)?;
         let (ul, us) = (median(&mut u.loan), median(&mut u.send));
         let (zl, zs) = (median(&mut z.loan), median(&mut z.send));
         let (w, ns) = (median(&mut u.write), median(&mut n.send));
@@ -204,45 +206,4 @@ fn main() -> Res<()> {
         "send alone: the send of a loan nobody wrote just before (no caches evicted by the write)"
     );
     Ok(())
-}
-
-/// A private iceoryx2 domain (root path in a temporary folder, a unique prefix); its files in
-/// /dev/shm are removed on drop.
-struct Domain {
-    _dir: tempfile::TempDir,
-    config: std::path::PathBuf,
-    prefix: String,
-}
-
-impl Domain {
-    fn new() -> Res<Self> {
-        let dir = tempfile::tempdir()?;
-        let tag: String = dir
-            .path()
-            .file_name()
-            .unwrap_or_default()
-            .to_string_lossy()
-            .chars()
-            .filter(char::is_ascii_alphanumeric)
-            .collect();
-        let prefix = format!("bl{tag}_");
-        let config = dir.path().join("iceoryx2.toml");
-        std::fs::write(
-            &config,
-            format!("[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n", dir.path().display()),
-        )?;
-        Ok(Self { _dir: dir, config, prefix })
-    }
-}
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                    std::fs::remove_file(e.path()).ok();
-                }
-            }
-        }
-    }
 }

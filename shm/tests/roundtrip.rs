@@ -5,38 +5,11 @@
 use std::time::{Duration, Instant};
 
 use fovea_shm::admin::{Liveness, list_services};
-use fovea_shm::{CameraName, FrameHeader, Qos, Shm, ShmConfig, ShmError, Stats, Topic, WireRect};
+use fovea_shm::{CameraName, FrameHeader, Qos, Shm, ShmError, Stats, Topic, WireRect};
 
-/// A private iceoryx2 domain; its files in /dev/shm are removed on drop.
-struct Domain {
-    _dir: tempfile::TempDir,
-    prefix: String,
-}
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        if let Ok(entries) = std::fs::read_dir("/dev/shm") {
-            for e in entries.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&self.prefix) {
-                    std::fs::remove_file(e.path()).ok();
-                }
-            }
-        }
-    }
-}
-
-fn isolated() -> (Domain, ShmConfig) {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("iceoryx2.toml");
-    let tag = dir.path().file_name().unwrap().to_string_lossy().replace('.', "");
-    let prefix = format!("t{tag}_");
-    std::fs::write(
-        &path,
-        format!("[global]\nroot-path = \"{}/\"\nprefix = \"{prefix}\"\n", dir.path().display()),
-    )
-    .unwrap();
-    (Domain { _dir: dir, prefix }, ShmConfig::from_file(path))
-}
+#[path = "support/domain.rs"]
+mod domain;
+use domain::isolated;
 
 /// Loans are not zeroed: a byte the writer leaves alone arrives as it was in the sample, which
 /// in a debug build is always the poison, never an earlier frame's byte.
