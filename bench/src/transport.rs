@@ -10,6 +10,11 @@
 //! woke it; socket: `read_exact` of the payload into a preallocated buffer returned) and
 //! reports the difference on a pipe, which is also the pacing: one frame in flight at a time.
 //! The receiver sleeps (event / blocking read); nothing busy-waits.
+//!
+//! iceoryx2 runs twice per size: the payload left unwritten (the loan is not zero-filled
+//! either), which is the hand-off alone, and the payload written just before the send, as a
+//! driver does: a frame written just before its send evicts the caches that the send and the
+//! receiver's wake-up then miss, and that part grows with the frame.
 
 use std::io::{BufRead as _, BufReader, Read as _, Write as _};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -24,14 +29,24 @@ use fovea_shm::{CameraName, Qos, Shm, ShmConfig, Topic};
 
 mod domain;
 
+/// What the sender does to each iceoryx2 payload before the send is stamped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Write {
+    /// Writes every byte, as a driver does.
+    Fill,
+    /// Leaves the payload as it is: the hand-off alone.
+    None,
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "fovea-bench-transport",
     about = "iceoryx2 vs Unix-socket frame latency between two processes"
 )]
 struct Args {
-    /// Payload sizes (KiB or MiB suffix), comma separated.
-    #[arg(long, default_value = "64K,256K,1M,4M,16M,24M", value_delimiter = ',')]
+    /// Payload sizes (KiB or MiB suffix), comma separated; 36M is a 200 MP profile frame
+    /// (4096x3072 RGB, 37.7 MB).
+    #[arg(long, default_value = "64K,256K,1M,4M,6M,16M,24M,36M", value_delimiter = ',')]
     sizes: Vec<String>,
     /// Measured frames per size and transport.
     #[arg(long, default_value_t = 300)]
@@ -174,8 +189,8 @@ impl ChildProc {
 fn run_iceoryx2(
     config: &Path,
     size: usize,
-    warmup: usize,
-    iterations: usize,
+    (warmup, iterations): (usize, usize),
+    write: Write,
 ) -> anyhow::Result<Vec<u64>> {
     let shm = Shm::new("bench_tx", &ShmConfig::from_file(config))?;
     let publisher = shm.frame_publisher(&camera_for(size)?, Topic::Roi, Qos::frames(1), size)?;
@@ -187,7 +202,9 @@ fn run_iceoryx2(
     let mut out = Vec::with_capacity(iterations);
     for i in 0..warmup + iterations {
         let mut loan = publisher.loan(size)?;
-        loan.payload_mut().fill(i as u8);
+        if write == Write::Fill {
+            loan.payload_mut().fill(i as u8);
+        }
         loan.header_mut().sequence = i as u64;
         loan.header_mut().publish_timestamp_ns = monotonic_ns();
         loan.send()?;
@@ -263,38 +280,46 @@ fn main() -> anyhow::Result<()> {
         args.iterations, args.warmup
     );
     println!(
-        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
-        "payload", "iox2 p50", "iox2 p99", "uds p50", "uds p99", "p50 ratio", "p99 ratio"
+        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
+        "payload", "hand-off", "", "after write", "", "socket", "", "ratio", ""
     );
-    println!("{}", "-".repeat(82));
+    println!(
+        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
+        "", "p50", "p99", "p50", "p99", "p50", "p99", "p50", "p99"
+    );
+    println!("{}", "-".repeat(106));
     let mut failures = Vec::new();
     for size in sizes {
         eprintln!("measuring {} ...", human(size));
-        let iox = run_iceoryx2(config, size, args.warmup, args.iterations);
+        let bare = run_iceoryx2(config, size, (args.warmup, args.iterations), Write::None);
+        let written = run_iceoryx2(config, size, (args.warmup, args.iterations), Write::Fill);
         let uds = run_socket(dir.path(), size, args.warmup, args.iterations);
-        match (iox, uds) {
-            (Ok(mut a), Ok(mut b)) => {
+        match (bare, written, uds) {
+            (Ok(mut a), Ok(mut w), Ok(mut b)) => {
                 let (a50, a99, b50, b99) =
                     (pct(&mut a, 0.5), pct(&mut a, 0.99), pct(&mut b, 0.5), pct(&mut b, 0.99));
+                let (w50, w99) = (pct(&mut w, 0.5), pct(&mut w, 0.99));
                 println!(
-                    "{:>8} | {:>10.1} {:>10.1} | {:>10.1} {:>10.1} | {:>8.1}x {:>8.1}x",
+                    "{:>8} | {a50:>10.1} {a99:>10.1} | {w50:>10.1} {w99:>10.1} | {b50:>10.1} {b99:>10.1} | {:>8.1}x {:>8.1}x",
                     human(size),
-                    a50,
-                    a99,
-                    b50,
-                    b99,
                     b50 / a50,
                     b99 / a99
                 );
             }
-            (a, b) => {
-                let e = a.err().or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
+            (a, w, b) => {
+                let e =
+                    a.err().or(w.err()).or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
                 println!("{:>8} | failed: {e}", human(size));
                 failures.push(size);
             }
         }
     }
-    println!("ratio = Unix-socket latency / iceoryx2 latency (higher: shared memory is faster)");
+    println!(
+        "hand-off: iceoryx2 with the payload unwritten; after write: every byte written just before the send"
+    );
+    println!(
+        "ratio = socket latency / iceoryx2 hand-off latency (higher: shared memory is faster)"
+    );
     drop(domain); // removes the domain's files in /dev/shm
     if !failures.is_empty() {
         bail!("{} sizes failed", failures.len());
