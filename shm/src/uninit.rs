@@ -1,5 +1,6 @@
-//! Frame loans without a zero-fill: **the second of the workspace's two `unsafe` modules**
-//! (the workspace denies `unsafe` elsewhere; the other is `drivers/v4l2/src/selection.rs`).
+//! Frame loans without a zero-fill: **one of the workspace's two library modules with
+//! `unsafe` code** (the workspace denies it elsewhere; the other is
+//! `drivers/v4l2/src/selection.rs`, and `tests/zero_copy.rs` has a test-only allocator).
 //!
 //! iceoryx2's `loan_slice` writes every byte of a sample before handing it out (a default
 //! value per element), and the driver then overwrites all of them: one extra full-frame write
@@ -36,7 +37,7 @@ pub const POISONED: bool = cfg!(debug_assertions);
 /// A loaned frame sample whose payload has not been written by iceoryx2.
 pub(crate) type UninitSample = SampleMutUninit<ipc::Service, [MaybeUninit<u8>], FrameHeader>;
 
-/// The loan's payload as bytes (poisoned first in debug builds).
+/// The loan's payload as bytes, as they are (see [`poison`]).
 pub(crate) fn payload_mut(sample: &mut UninitSample) -> &mut [u8] {
     let bytes = sample.payload_mut();
     // SAFETY: `MaybeUninit<u8>` has the size and alignment of `u8`, so the pointer and length
