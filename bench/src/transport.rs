@@ -189,7 +189,8 @@ impl ChildProc {
 fn run_iceoryx2(
     config: &Path,
     size: usize,
-    (warmup, iterations): (usize, usize),
+    warmup: usize,
+    iterations: usize,
     write: Write,
 ) -> anyhow::Result<Vec<u64>> {
     let shm = Shm::new("bench_tx", &ShmConfig::from_file(config))?;
@@ -291,8 +292,8 @@ fn main() -> anyhow::Result<()> {
     let mut failures = Vec::new();
     for size in sizes {
         eprintln!("measuring {} ...", human(size));
-        let bare = run_iceoryx2(config, size, (args.warmup, args.iterations), Write::None);
-        let written = run_iceoryx2(config, size, (args.warmup, args.iterations), Write::Fill);
+        let bare = run_iceoryx2(config, size, args.warmup, args.iterations, Write::None);
+        let written = run_iceoryx2(config, size, args.warmup, args.iterations, Write::Fill);
         let uds = run_socket(dir.path(), size, args.warmup, args.iterations);
         match (bare, written, uds) {
             (Ok(mut a), Ok(mut w), Ok(mut b)) => {

@@ -19,9 +19,12 @@ const HOLD_FRAMES: usize = 32;
 /// 37.7 MB each).
 const HOLD_BYTES: usize = 512 << 20;
 
+/// A frame copied out of shared memory: header, pixels, receipt time (ns).
+type HeldFrame = (FrameHeader, Vec<u8>, u64);
+
 /// Frames copied out of shared memory, newest last, at most `cap` of them.
 struct Held {
-    frames: std::collections::VecDeque<(FrameHeader, Vec<u8>, u64)>,
+    frames: std::collections::VecDeque<HeldFrame>,
     cap: usize,
 }
 
@@ -38,7 +41,7 @@ impl Held {
         self.frames.push_back((h, px.to_vec(), now_ns()));
     }
 
-    fn get(&self, sequence: u64) -> Option<&(FrameHeader, Vec<u8>, u64)> {
+    fn get(&self, sequence: u64) -> Option<&HeldFrame> {
         self.frames.iter().rev().find(|(h, _, _)| h.sequence == sequence)
     }
 }
@@ -112,13 +115,6 @@ pub fn run(
                 return write(out, f, r, Some(d), t);
             }
         }
-        // Only tracks (a daemon that publishes no detections): the same for them.
-        if dets.is_none()
-            && let Some((t, (f, r))) =
-                track_msgs.iter().rev().find_map(|t| pair(t.sequence).map(|p| (t, p)))
-        {
-            return write(out, f, r, None, Some(t));
-        }
         // After half the wait, the frames without boxes rather than nothing: the detector has
         // published nothing yet, or only for frames older than those held.
         if start.elapsed() > timeout / 2
@@ -134,8 +130,6 @@ pub fn run(
     }
     bail!("no FFoV and ROI frame of the same sequence within {timeout:?}");
 }
-
-type HeldFrame = (FrameHeader, Vec<u8>, u64);
 
 fn write(
     out: &Path,
