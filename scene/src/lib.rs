@@ -19,10 +19,12 @@
 //! # Layout
 //! - [`scene`]: settings, the shared object model, ground truth ([`Scene::ground_truth`]).
 //! - `soccer`, `road`: the two worlds and their cameras.
-//! - [`render`]: the prefiltered rasteriser.
+//! - [`render`]: the prefiltered rasteriser; [`Renderer`]: the same bytes for a stream of
+//!   frames, with a still camera's background drawn once.
 //! - [`font`]: the glyph atlas; [`words`]: what the text says.
 //! - [`geometry`]: pixel rectangles and sub-pixel boxes.
 
+mod cache;
 pub mod font;
 pub mod geometry;
 mod hash;
@@ -32,6 +34,7 @@ pub mod scene;
 mod soccer;
 pub mod words;
 
+pub use cache::{RenderCounts, Renderer, TILE_BYTES_MAX};
 pub use font::CHARSET;
 pub use geometry::{BoxF, PixelRect};
 pub use render::{ImageMut, Layout, RenderError};

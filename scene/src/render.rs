@@ -10,7 +10,9 @@ use crate::font;
 use crate::geometry::PixelRect;
 use crate::hash::{lattice, lattice_signed};
 use crate::road::{CAMERA_HEIGHT, ROAD_HALF_WIDTH, RoadView};
-use crate::scene::{Drawable, IMAGE_HEIGHT, Kit, MAX_OBJECTS, Scene, Shape, TextPatch, View};
+use crate::scene::{
+    Drawable, FrameState, IMAGE_HEIGHT, Kit, MAX_OBJECTS, Scene, Shape, TextPatch, View,
+};
 use crate::soccer::{FAR_TOUCHLINE, NEAR_TOUCHLINE, STAND_END};
 
 const WORLD_HEIGHT: f32 = IMAGE_HEIGHT;
@@ -619,6 +621,9 @@ impl Scene {
     /// `window.x + i·sx .. window.x + (i+1)·sx` (and likewise in `y`), where
     /// `sx = window.width / image.width`. The same inputs always give the same bytes.
     ///
+    /// Every call evaluates every pixel; [`crate::Renderer`] gives the same bytes faster when
+    /// frames of a still camera are rendered one after another.
+    ///
     /// # Errors
     /// [`RenderError`] when the window does not fit the sensor or the image does not fit its
     /// buffer. Nothing is written then.
@@ -628,6 +633,18 @@ impl Scene {
         window: PixelRect,
         image: &mut ImageMut<'_>,
     ) -> Result<(), RenderError> {
+        self.check_request(window, image)?;
+        let state = self.frame(sequence);
+        let _ = self.render_pass(&state, window, image, Pass::Everything, 1);
+        Ok(())
+    }
+
+    /// Refuses a window outside the sensor and an image that does not fit its buffer.
+    pub(crate) fn check_request(
+        &self,
+        window: PixelRect,
+        image: &ImageMut<'_>,
+    ) -> Result<(), RenderError> {
         let cfg = self.config();
         if window.is_empty() || !window.fits_in(cfg.sensor_width, cfg.sensor_height) {
             return Err(RenderError::Window {
@@ -636,8 +653,7 @@ impl Scene {
                 sensor_height: cfg.sensor_height,
             });
         }
-        let bpp = image.layout.bytes_per_pixel();
-        let row_bytes = image.width as usize * bpp;
+        let row_bytes = image.width as usize * image.layout.bytes_per_pixel();
         let needed = if image.height == 0 {
             0
         } else {
@@ -655,8 +671,20 @@ impl Scene {
                 len: image.data.len(),
             });
         }
+        Ok(())
+    }
 
-        let state = self.frame(sequence);
+    /// Draws `state` (or a part of it, see [`Pass`]) into `image`, which
+    /// [`Scene::check_request`] accepted for `window`, on up to `threads` threads (the bytes
+    /// do not depend on how many). Returns the pixels evaluated.
+    pub(crate) fn render_pass(
+        &self,
+        state: &FrameState,
+        window: PixelRect,
+        image: &mut ImageMut<'_>,
+        pass: Pass,
+        threads: usize,
+    ) -> u64 {
         let k = self.units_per_px();
         let sx = window.width as f32 / image.width as f32;
         let sy = window.height as f32 / image.height as f32;
@@ -670,71 +698,275 @@ impl Scene {
             View::Road(_) => (0.0, 0.0, 1.0),
         };
         let bg = Background { seed: self.seed32(), f: f / zoom, marks: &marks, circle };
-        let items: [Option<&Drawable>; MAX_OBJECTS] = {
-            let mut a = [None; MAX_OBJECTS];
-            for (slot, d) in a.iter_mut().zip(state.iter()) {
+        let mut items: [Option<&Drawable>; MAX_OBJECTS] = [None; MAX_OBJECTS];
+        if pass != Pass::Background {
+            for (slot, d) in items.iter_mut().zip(state.iter()) {
                 *slot = Some(d);
             }
-            a
+        }
+        let frame = FrameSetup {
+            items,
+            view: &state.view,
+            bg,
+            x0,
+            y0,
+            zoom,
+            k,
+            sx,
+            sy,
+            f,
+            wx: window.x as f32,
+            wy: window.y as f32,
         };
+        let layout = image.layout;
+        let (width, height, stride) = (image.width, image.height, image.stride);
+        let bands = threads.clamp(1, MAX_THREADS);
+        if bands == 1 || u64::from(width) * u64::from(height) < PARALLEL_PIXELS {
+            return frame.rows(layout, (width, stride), 0..height, image.data, pass);
+        }
+        // Bands of BAND_ROWS rows dealt out in turn, so that rows full of objects are shared.
+        let mut parts: Vec<Vec<(std::ops::Range<u32>, &mut [u8])>> =
+            (0..bands).map(|_| Vec::new()).collect();
+        let mut rest = &mut image.data[..];
+        let mut oy = 0u32;
+        let mut n = 0usize;
+        while oy < height {
+            let rows = BAND_ROWS.min(height - oy);
+            let len = if oy + rows == height { rest.len() } else { rows as usize * stride };
+            let (band, tail) = rest.split_at_mut(len.min(rest.len()));
+            parts[n % bands].push((oy..oy + rows, band));
+            rest = tail;
+            oy += rows;
+            n += 1;
+        }
+        let frame = &frame;
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = parts
+                .into_iter()
+                .map(|part| {
+                    scope.spawn(move || {
+                        part.into_iter()
+                            .map(|(rows, band)| {
+                                frame.rows(layout, (width, stride), rows, band, pass)
+                            })
+                            .sum::<u64>()
+                    })
+                })
+                .collect();
+            // A band that panicked would have panicked on one thread too: pass it on.
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .sum()
+        })
+    }
+}
 
-        for oy in 0..image.height {
-            let y = (window.y as f32 + (oy as f32 + 0.5) * sy) * k;
-            let mut row_items = [0u8; MAX_OBJECTS];
-            let mut n_items = 0;
-            for (i, d) in items.iter().enumerate() {
-                if let Some(d) = d
-                    && y >= d.bounds.1 - f
-                    && y <= d.bounds.3 + f
-                {
-                    row_items[n_items] = i as u8;
-                    n_items += 1;
+/// Most threads one render uses.
+pub const MAX_THREADS: usize = 16;
+/// Images smaller than this are rendered on the calling thread (a thread costs more).
+const PARALLEL_PIXELS: u64 = 1 << 18;
+/// Rows of one band handed to a thread.
+const BAND_ROWS: u32 = 16;
+
+impl FrameSetup<'_> {
+    /// Draws output rows `rows` into `out`, which starts at the first of them. Returns the
+    /// pixels evaluated.
+    fn rows(
+        &self,
+        layout: Layout,
+        (width, stride): (u32, usize),
+        rows: std::ops::Range<u32>,
+        out: &mut [u8],
+        pass: Pass,
+    ) -> u64 {
+        let bpp = layout.bytes_per_pixel();
+        let row_bytes = width as usize * bpp;
+        let mut spans = Spans::default();
+        let mut evaluated = 0u64;
+        for (i, oy) in rows.enumerate() {
+            let line = &mut out[i * stride..i * stride + row_bytes];
+            let mut row = self.row(oy);
+            if pass != Pass::Objects {
+                for (ox, px) in line.chunks_exact_mut(bpp).enumerate() {
+                    store(layout, px, self.shade(&mut row, ox as u32));
                 }
+                evaluated += u64::from(width);
+                continue;
             }
-            let mut bg_row = match state.view {
-                View::Pitch { .. } => RowBackground::Pitch(BackgroundRow::new(&bg, y0 + y / zoom)),
-                View::Road(ref v) => RowBackground::Road(RoadRow::new(v, y, f)),
-            };
-            let row_start = oy as usize * image.stride;
-            let row = &mut image.data[row_start..row_start + row_bytes];
-            for (ox, px) in row.chunks_exact_mut(bpp).enumerate() {
-                let x = (window.x as f32 + (ox as f32 + 0.5) * sx) * k;
-                let mut c = match bg_row {
-                    RowBackground::Pitch(ref mut r) => r.colour(x0 + x / zoom),
-                    RowBackground::Road(ref r) => r.colour(x),
-                };
-                for &i in &row_items[..n_items] {
-                    let Some(d) = items[i as usize] else { continue };
-                    if x < d.bounds.0 - f || x > d.bounds.2 + f {
-                        continue;
-                    }
-                    c = match d.shape {
-                        Shape::Person { foot, scale, ref kit } => {
-                            draw_person(c, x, y, f, foot, scale, kit)
-                        }
-                        Shape::Ball { centre, radius, spin } => {
-                            draw_ball(c, x, y, f, centre, radius, spin)
-                        }
-                        Shape::Shadow { centre, rx, ry } => draw_shadow(c, x, y, f, centre, rx, ry),
-                        Shape::Pole { x: px, top, bottom, half } => {
-                            draw_pole(c, x, y, f, (px, top, bottom, half))
-                        }
-                        Shape::Text(ref p) => draw_text(c, x, y, f, p),
-                    };
-                }
-                match image.layout {
-                    Layout::Rgb24 => {
-                        px[0] = to_u8(c[0]);
-                        px[1] = to_u8(c[1]);
-                        px[2] = to_u8(c[2]);
-                    }
-                    Layout::Grey8 => {
-                        px[0] = to_u8(0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]);
-                    }
+            if row.n_items == 0 {
+                continue;
+            }
+            // Only the pixels an object can reach; the rest already hold the background.
+            spans.collect(self, &row, width);
+            for &(lo, hi) in spans.merged() {
+                evaluated += u64::from(hi - lo);
+                for ox in lo..hi {
+                    let i = ox as usize * bpp;
+                    store(layout, &mut line[i..i + bpp], self.shade(&mut row, ox));
                 }
             }
         }
-        Ok(())
+        evaluated
+    }
+}
+
+/// What [`Scene::render_pass`] draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Pass {
+    /// Every pixel, background and objects.
+    Everything,
+    /// Every pixel, without the objects.
+    Background,
+    /// Only the pixels an object's bounds (widened by the footprint) can reach, background
+    /// and objects, over an image that already holds this frame's background elsewhere.
+    Objects,
+}
+
+/// What one render call computes once.
+struct FrameSetup<'a> {
+    items: [Option<&'a Drawable>; MAX_OBJECTS],
+    view: &'a View,
+    bg: Background<'a>,
+    x0: f32,
+    y0: f32,
+    zoom: f32,
+    k: f32,
+    sx: f32,
+    sy: f32,
+    f: f32,
+    wx: f32,
+    wy: f32,
+}
+
+/// What one output row computes once.
+struct RowSetup<'a> {
+    y: f32,
+    items: [u8; MAX_OBJECTS],
+    n_items: usize,
+    bg: RowBackground<'a>,
+}
+
+impl<'a> FrameSetup<'a> {
+    fn row(&'a self, oy: u32) -> RowSetup<'a> {
+        let f = self.f;
+        let y = (self.wy + (oy as f32 + 0.5) * self.sy) * self.k;
+        let mut items = [0u8; MAX_OBJECTS];
+        let mut n_items = 0;
+        for (i, d) in self.items.iter().enumerate() {
+            if let Some(d) = d
+                && y >= d.bounds.1 - f
+                && y <= d.bounds.3 + f
+            {
+                items[n_items] = i as u8;
+                n_items += 1;
+            }
+        }
+        let bg = match self.view {
+            View::Pitch { .. } => {
+                RowBackground::Pitch(BackgroundRow::new(&self.bg, self.y0 + y / self.zoom))
+            }
+            View::Road(v) => RowBackground::Road(RoadRow::new(v, y, f)),
+        };
+        RowSetup { y, items, n_items, bg }
+    }
+
+    /// The image-unit `x` of output column `ox`.
+    #[inline]
+    fn x_of(&self, ox: u32) -> f32 {
+        (self.wx + (ox as f32 + 0.5) * self.sx) * self.k
+    }
+
+    /// The colour of output pixel `ox` of `row`.
+    #[inline]
+    fn shade(&self, row: &mut RowSetup<'a>, ox: u32) -> Rgb {
+        let (x, y, f) = (self.x_of(ox), row.y, self.f);
+        let mut c = match row.bg {
+            RowBackground::Pitch(ref mut r) => r.colour(self.x0 + x / self.zoom),
+            RowBackground::Road(ref r) => r.colour(x),
+        };
+        for &i in &row.items[..row.n_items] {
+            let Some(d) = self.items[i as usize] else { continue };
+            if x < d.bounds.0 - f || x > d.bounds.2 + f {
+                continue;
+            }
+            c = match d.shape {
+                Shape::Person { foot, scale, ref kit } => draw_person(c, x, y, f, foot, scale, kit),
+                Shape::Ball { centre, radius, spin } => draw_ball(c, x, y, f, centre, radius, spin),
+                Shape::Shadow { centre, rx, ry } => draw_shadow(c, x, y, f, centre, rx, ry),
+                Shape::Pole { x: px, top, bottom, half } => {
+                    draw_pole(c, x, y, f, (px, top, bottom, half))
+                }
+                Shape::Text(ref p) => draw_text(c, x, y, f, p),
+            };
+        }
+        c
+    }
+}
+
+/// The output columns of one row that objects can reach, as merged half-open ranges (fixed
+/// arrays: rendering allocates nothing per row or frame).
+struct Spans {
+    raw: [(u32, u32); MAX_OBJECTS],
+    n_raw: usize,
+    merged: [(u32, u32); MAX_OBJECTS],
+    n_merged: usize,
+}
+
+impl Default for Spans {
+    fn default() -> Self {
+        Self { raw: [(0, 0); MAX_OBJECTS], n_raw: 0, merged: [(0, 0); MAX_OBJECTS], n_merged: 0 }
+    }
+}
+
+impl Spans {
+    fn collect(&mut self, frame: &FrameSetup<'_>, row: &RowSetup<'_>, width: u32) {
+        self.n_raw = 0;
+        self.n_merged = 0;
+        let f = frame.f;
+        // Output column of image-unit x: the inverse of `x_of`, widened by two columns so
+        // that rounding never leaves out a column the exact test in `shade` accepts.
+        let col = |x: f32| (x / frame.k - frame.wx) / frame.sx - 0.5;
+        for &i in &row.items[..row.n_items] {
+            let Some(d) = frame.items[i as usize] else { continue };
+            let lo = col(d.bounds.0 - f).floor() - 2.0;
+            let hi = col(d.bounds.2 + f).ceil() + 3.0;
+            if hi <= 0.0 || lo >= width as f32 {
+                continue;
+            }
+            let lo = lo.max(0.0) as u32;
+            let hi = (hi.min(width as f32) as u32).max(lo);
+            self.raw[self.n_raw] = (lo, hi);
+            self.n_raw += 1;
+        }
+        self.raw[..self.n_raw].sort_unstable();
+        for &(lo, hi) in &self.raw[..self.n_raw] {
+            match self.merged[..self.n_merged].last_mut() {
+                Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+                _ => {
+                    self.merged[self.n_merged] = (lo, hi);
+                    self.n_merged += 1;
+                }
+            }
+        }
+    }
+
+    fn merged(&self) -> &[(u32, u32)] {
+        &self.merged[..self.n_merged]
+    }
+}
+
+#[inline]
+fn store(layout: Layout, px: &mut [u8], c: Rgb) {
+    match layout {
+        Layout::Rgb24 => {
+            px[0] = to_u8(c[0]);
+            px[1] = to_u8(c[1]);
+            px[2] = to_u8(c[2]);
+        }
+        Layout::Grey8 => {
+            px[0] = to_u8(0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]);
+        }
     }
 }
 

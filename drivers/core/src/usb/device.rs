@@ -5,7 +5,7 @@
 //! transfers (header, then payload). The in-process [`MockUsbDevice`](super::MockUsbDevice) and
 //! the FunctionFS gadget both drive this one implementation.
 
-use fovea_scene::{ImageMut, PixelRect, Scene, SceneConfig, SceneError};
+use fovea_scene::{ImageMut, PixelRect, Renderer, Scene, SceneConfig, SceneError};
 
 use super::protocol::{
     DeviceInfo, DeviceStatus, FrameHeader, PlanMessage, ProtocolError, Request, StreamSetup,
@@ -98,7 +98,8 @@ struct Entry {
 /// The software sensor.
 #[derive(Debug)]
 pub struct DeviceCore {
-    scene: Scene,
+    /// The scene, rendered with a still camera's background drawn once.
+    renderer: Renderer,
     settings: DeviceSettings,
     setup: Option<StreamSetup>,
     streaming: bool,
@@ -132,7 +133,10 @@ impl DeviceCore {
         let (w, h) = (settings.scene.sensor_width, settings.scene.sensor_height);
         let roi = PixelRect::centred_at(f64::from(w) / 2.0, f64::from(h) / 2.0, w / 4, h / 4, w, h);
         Ok(Self {
-            scene,
+            // Large read-outs (a 200 MP sensor's) are rendered on every core; the default
+            // sizes stay on the calling thread.
+            renderer: Renderer::new(scene)
+                .with_threads(std::thread::available_parallelism().map_or(1, usize::from)),
             settings,
             setup: None,
             streaming: false,
@@ -170,7 +174,7 @@ impl DeviceCore {
 
     /// The scene being rendered (for tests that check pixels).
     pub fn scene(&self) -> &Scene {
-        &self.scene
+        self.renderer.scene()
     }
 
     fn sensor_width(&self) -> u32 {
@@ -492,7 +496,7 @@ impl DeviceCore {
             stride: (out_w * bpp) as usize,
             layout: setup.format.layout(),
         };
-        if let Err(e) = self.scene.render(self.sequence, window, &mut image) {
+        if let Err(e) = self.renderer.render(self.sequence, window, &mut image) {
             // Cannot happen for a validated setup and schedule; send a black frame rather
             // than nothing, and say so.
             tracing::error!(error = %e, "device: render failed");
