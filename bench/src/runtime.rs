@@ -68,6 +68,79 @@ struct Args {
     /// Inputs for the policy timing (the first recorded test vector).
     #[arg(long, default_value = "models/policy/parity/tracking")]
     policy_inputs: PathBuf,
+    /// Runs of the per-operator profile of the first detector, per thread count (0: skip).
+    #[arg(long, default_value_t = 10)]
+    profile_runs: usize,
+}
+
+/// One operator kind of a tract plan: how many nodes, milliseconds per run (all its nodes).
+struct OpTime {
+    op: String,
+    nodes: usize,
+    ms: f64,
+}
+
+/// Times every node of the detector's tract plan, built as `YoloDetector::new` builds it
+/// (decluttered, optimised, the same executor), over `runs` runs on a constant input after
+/// two unmeasured ones; grouped by operator kind, slowest first.
+fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec<OpTime>, f64)> {
+    use tract_onnx::prelude::*;
+    use tract_onnx::tract_core::plan::eval;
+    let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
+    let typed = tract_onnx::onnx()
+        .model_for_read(&mut &bytes[..])?
+        .into_typed()?
+        .into_decluttered()?
+        .into_optimized()?;
+    let plan = if threads > 1 {
+        let options = RunOptions {
+            executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
+            ..RunOptions::default()
+        };
+        typed.into_runnable_with_options(&options)?
+    } else {
+        typed.into_runnable()?
+    };
+    let shape: Vec<usize> = plan
+        .model()
+        .input_fact(0)?
+        .shape
+        .as_concrete()
+        .context("the detector's input shape is not static")?
+        .to_vec();
+    let input = Tensor::from(tract_ndarray::ArrayD::<f32>::from_elem(shape, 0.5)).into_tvalue();
+    let mut state = plan.spawn()?;
+    let mut per_node = vec![0.0f64; plan.model().nodes().len()];
+    let mut total = 0.0f64;
+    for run in 0..runs + 2 {
+        let measured = run >= 2;
+        let t0 = Instant::now();
+        state.run_plan_with_eval(tvec![input.clone()], |ctx, op_state, node, inputs| {
+            let t = Instant::now();
+            let out = eval(ctx, op_state, node, inputs);
+            if measured {
+                per_node[node.id] += t.elapsed().as_secs_f64();
+            }
+            out
+        })?;
+        if measured {
+            total += t0.elapsed().as_secs_f64();
+        }
+    }
+    let mut by_op: Vec<OpTime> = Vec::new();
+    for node in plan.model().nodes() {
+        let op = node.op().name().to_string();
+        let ms = per_node[node.id] * 1e3 / runs as f64;
+        match by_op.iter_mut().find(|o| o.op == op) {
+            Some(o) => {
+                o.nodes += 1;
+                o.ms += ms;
+            }
+            None => by_op.push(OpTime { op, nodes: 1, ms }),
+        }
+    }
+    by_op.sort_by(|a, b| b.ms.total_cmp(&a.ms));
+    Ok((by_op, total * 1e3 / runs as f64))
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -576,6 +649,38 @@ fn main() -> anyhow::Result<()> {
         }
     }
     println!("\ntracker update for 25 objects: {tracker_us:.1} µs (median of 1970 updates)");
+    if args.profile_runs > 0
+        && let Some((model, _, f)) = detectors.first()
+    {
+        println!(
+            "\nwhere tract spends the {}x{} detector's time (per operator kind, every node timed, mean of {} runs on a constant input; the per-node timing adds a little)\n",
+            f.input_width, f.input_height, args.profile_runs
+        );
+        let mut profiles = Vec::new();
+        for &threads in &args.threads {
+            eprintln!("profiling the detector's operators on {threads} thread(s) ...");
+            profiles.push((threads, profile_ops(model, threads, args.profile_runs)?));
+        }
+        let head: Vec<String> =
+            profiles.iter().map(|(t, _)| format!("{t} thread(s) ms | share")).collect();
+        println!("| operator | nodes | {} |", head.join(" | "));
+        println!("| --- | ---: |{}", " ---: | ---: |".repeat(profiles.len()));
+        if let Some((_, (first, _))) = profiles.first() {
+            for o in first {
+                let cells: Vec<String> = profiles
+                    .iter()
+                    .map(|(_, (ops, total))| {
+                        let ms = ops.iter().find(|x| x.op == o.op).map_or(0.0, |x| x.ms);
+                        format!("{ms:.2} | {:.0} %", 100.0 * ms / total)
+                    })
+                    .collect();
+                println!("| {} | {} | {} |", o.op, o.nodes, cells.join(" | "));
+            }
+        }
+        let totals: Vec<String> =
+            profiles.iter().map(|(_, (_, t))| format!("{t:.1} | 100 %")).collect();
+        println!("| whole run | | {} |", totals.join(" | "));
+    }
     if args.delay_seconds > 0 {
         println!(
             "\nend-to-end control delay at 30 fps (daemon with the mock sensor, detector, tracker, policy `largest`; frames from a plan's source frame to the first frame it commanded; paper: about 12.8 frames)\n"

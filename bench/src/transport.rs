@@ -15,6 +15,9 @@
 //! either), which is the hand-off alone, and the payload written just before the send, as a
 //! driver does: a frame written just before its send evicts the caches that the send and the
 //! receiver's wake-up then miss, and that part grows with the frame.
+//!
+//! The frames are measured in rounds (`--rounds`, default 6) that take every size in turn, so
+//! that a drift of the machine's wake-up floor during the run falls on all sizes alike.
 
 use std::io::{BufRead as _, BufReader, Read as _, Write as _};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -51,9 +54,12 @@ struct Args {
     /// Measured frames per size and transport.
     #[arg(long, default_value_t = 300)]
     iterations: usize,
-    /// Unmeasured frames first.
-    #[arg(long, default_value_t = 30)]
+    /// Unmeasured frames at the start of every round.
+    #[arg(long, default_value_t = 10)]
     warmup: usize,
+    /// Rounds that take the sizes in turn, each measuring iterations / rounds frames of each.
+    #[arg(long, default_value_t = 6)]
+    rounds: usize,
     /// Internal: run as the receiving child.
     #[arg(long, hide = true)]
     child: Option<String>,
@@ -252,6 +258,9 @@ fn run_socket(
     Ok(out)
 }
 
+/// Latencies (ns) of one size: hand-off, after write, socket.
+type Latencies = (Vec<u64>, Vec<u64>, Vec<u64>);
+
 fn pct(v: &mut [u64], p: f64) -> f64 {
     v.sort_unstable();
     let i = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
@@ -277,8 +286,10 @@ fn main() -> anyhow::Result<()> {
     let domain = domain::private_domain("fb")?;
     let (dir, config) = (&domain.dir, &domain.config);
     println!(
-        "fovea-bench-transport: {} frames per size and transport (+{} warm-up), one in flight; latencies in µs",
-        args.iterations, args.warmup
+        "fovea-bench-transport: {} frames per size and transport in {} rounds taking the sizes in turn (+{} warm-up each), one in flight; latencies in µs",
+        args.iterations,
+        args.rounds.clamp(1, args.iterations),
+        args.warmup
     );
     println!(
         "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
@@ -289,14 +300,35 @@ fn main() -> anyhow::Result<()> {
         "", "p50", "p99", "p50", "p99", "p50", "p99", "p50", "p99"
     );
     println!("{}", "-".repeat(106));
+    // The frames of each size are measured in rounds that take the sizes in turn, so that the
+    // machine's drifting wake-up floor is spread over all sizes instead of looking like a
+    // size effect (each round: its own processes, its own warm-up).
+    let rounds = args.rounds.clamp(1, args.iterations);
+    let mut results: Vec<anyhow::Result<Latencies>> =
+        sizes.iter().map(|_| Ok((Vec::new(), Vec::new(), Vec::new()))).collect();
+    for round in 0..rounds {
+        let n = args.iterations / rounds + usize::from(round < args.iterations % rounds);
+        for (&size, result) in sizes.iter().zip(results.iter_mut()) {
+            let Ok((a, w, b)) = result else { continue };
+            eprintln!("round {}/{rounds}: measuring {} ...", round + 1, human(size));
+            let step = run_iceoryx2(config, size, args.warmup, n, Write::None).and_then(|x| {
+                let y = run_iceoryx2(config, size, args.warmup, n, Write::Fill)?;
+                Ok((x, y, run_socket(dir.path(), size, args.warmup, n)?))
+            });
+            match step {
+                Ok((x, y, z)) => {
+                    a.extend(x);
+                    w.extend(y);
+                    b.extend(z);
+                }
+                Err(e) => *result = Err(e),
+            }
+        }
+    }
     let mut failures = Vec::new();
-    for size in sizes {
-        eprintln!("measuring {} ...", human(size));
-        let bare = run_iceoryx2(config, size, args.warmup, args.iterations, Write::None);
-        let written = run_iceoryx2(config, size, args.warmup, args.iterations, Write::Fill);
-        let uds = run_socket(dir.path(), size, args.warmup, args.iterations);
-        match (bare, written, uds) {
-            (Ok(mut a), Ok(mut w), Ok(mut b)) => {
+    for (size, result) in sizes.into_iter().zip(results) {
+        match result {
+            Ok((mut a, mut w, mut b)) => {
                 let (a50, a99, b50, b99) =
                     (pct(&mut a, 0.5), pct(&mut a, 0.99), pct(&mut b, 0.5), pct(&mut b, 0.99));
                 let (w50, w99) = (pct(&mut w, 0.5), pct(&mut w, 0.99));
@@ -307,10 +339,8 @@ fn main() -> anyhow::Result<()> {
                     b99 / a99
                 );
             }
-            (a, w, b) => {
-                let e =
-                    a.err().or(w.err()).or(b.err()).map(|e| format!("{e:#}")).unwrap_or_default();
-                println!("{:>8} | failed: {e}", human(size));
+            Err(e) => {
+                println!("{:>8} | failed: {e:#}", human(size));
                 failures.push(size);
             }
         }
