@@ -1,4 +1,4 @@
-"""Export-time graph rewrites for fast tract inference (see docs/benchmarks.md).
+"""Export-time graph rewrites for fast tract inference (see docs/benchmarks-history.md).
 
 1. Ultralytics' DFL head computes Softmax over a non-innermost axis, which tract runs on a slow
    strided path (more than half of YOLO11n's time). Replace every Softmax(axis != -1) by the

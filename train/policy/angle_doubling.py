@@ -4,7 +4,7 @@
 
 The box MLPs see sin and cos of each box centre at pi * 2^k, k = 0..5 (`model.py`, BoxMLP).
 The first export computed all six octaves with one Sin and one Cos node each. tract runs
-those nodes slowly (`docs/benchmarks.md`: they were about half of the Set Transformer's time).
+those nodes slowly (`docs/benchmarks-history.md`: they were about half of the Set Transformer's time).
 `model.py` now computes sin and cos at pi only and gets the higher octaves from
 sin 2a = 2 sin a cos a, cos 2a = 1 - 2 sin^2 a. This script rewrites an older graph the same
 way, in place: every Concat(Sin(Mul(u, freq)), Cos(Mul(u, freq))) becomes the doubling

@@ -72,7 +72,7 @@ class BoxMLP(nn.Module):
         b, n = x.shape[:2]
         # sin and cos at pi, the higher octaves by angle doubling (sin 2a = 2 sin a cos a,
         # cos 2a = 1 - 2 sin^2 a): the same values as sin/cos of x * self.freq, but one Sin
-        # and one Cos on 1/6 of the elements, which tract runs slowly (docs/benchmarks.md).
+        # and one Cos on 1/6 of the elements, which tract runs slowly (docs/benchmarks-history.md).
         a = x[..., 0:2].unsqueeze(-1) * math.pi  # [B, N, T, 2, 1]
         s, c = torch.sin(a), torch.cos(a)
         sines, cosines = [s], [c]
