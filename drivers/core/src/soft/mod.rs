@@ -206,6 +206,57 @@ fn readout_size(cfg: &StreamConfig) -> Result<(u32, u32), String> {
     }
 }
 
+fn pixel_type(format: PixelFormat) -> fir::PixelType {
+    match format {
+        PixelFormat::Rgb24 => fir::PixelType::U8x3,
+        PixelFormat::Grey8 => fir::PixelType::U8,
+    }
+}
+
+/// Writes `window` of the stored frame, scaled to `out_w × out_h`, into `sink`.
+///
+/// A free function, not a method of the generic [`SoftSensor`]: fast_image_resize's generic
+/// resize is then compiled once, in this crate, instead of once per source type in every
+/// crate that builds a `SoftSensor` (a test binary took 115 s to compile with it inlined).
+fn write_window(
+    store: &FrameStore,
+    resizer: &mut fir::Resizer,
+    stream: StreamKind,
+    window: PixelRect,
+    (out_w, out_h): (u32, u32),
+    sink: &mut dyn FrameSink,
+) -> Result<(), SensorError> {
+    let format = store.format();
+    let bpp = format.bytes_per_pixel() as usize;
+    let len = out_w as usize * out_h as usize * bpp;
+    let buf = sink.frame_buffer(stream, len)?;
+    let (sw, sh) = (store.width(), store.height());
+    let src = store.data();
+    if (window.width, window.height) == (out_w, out_h) {
+        // A crop at full resolution: row copies, straight into the sink.
+        let row = out_w as usize * bpp;
+        for (y, dst) in buf.chunks_exact_mut(row).enumerate() {
+            let start = ((window.y as usize + y) * sw as usize + window.x as usize) * bpp;
+            dst.copy_from_slice(&src[start..start + row]);
+        }
+        return Ok(());
+    }
+    let pt = pixel_type(format);
+    let src_image = fir::images::ImageRef::new(sw, sh, src, pt)
+        .map_err(|e| SensorError::Invalid(format!("frame store: {e}")))?;
+    let mut dst_image = fir::images::Image::from_slice_u8(out_w, out_h, buf, pt)
+        .map_err(|e| SensorError::Invalid(format!("sink buffer: {e}")))?;
+    let options = fir::ResizeOptions::new()
+        .resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Box))
+        .crop(
+            f64::from(window.x),
+            f64::from(window.y),
+            f64::from(window.width),
+            f64::from(window.height),
+        );
+    resizer.resize(&src_image, &mut dst_image, &options).map_err(sink_err)
+}
+
 impl<S: FrameSource> SoftSensor<S> {
     /// Wraps `source`, cropping in hardware where it can ([`CropMode::Auto`]).
     pub fn new(source: S) -> Self {
@@ -271,50 +322,15 @@ impl<S: FrameSource> SoftSensor<S> {
         self.scheduler.late_entries()
     }
 
-    fn pixel_type(format: PixelFormat) -> fir::PixelType {
-        match format {
-            PixelFormat::Rgb24 => fir::PixelType::U8x3,
-            PixelFormat::Grey8 => fir::PixelType::U8,
-        }
-    }
-
     /// Writes `window` of the stored frame, scaled to `out_w × out_h`, into `sink`.
     fn write_window(
         &mut self,
         stream: StreamKind,
         window: PixelRect,
-        (out_w, out_h): (u32, u32),
+        out: (u32, u32),
         sink: &mut dyn FrameSink,
     ) -> Result<(), SensorError> {
-        let format = self.store.format();
-        let bpp = format.bytes_per_pixel() as usize;
-        let len = out_w as usize * out_h as usize * bpp;
-        let buf = sink.frame_buffer(stream, len)?;
-        let (sw, sh) = (self.store.width(), self.store.height());
-        let src = self.store.data();
-        if (window.width, window.height) == (out_w, out_h) {
-            // A crop at full resolution: row copies, straight into the sink.
-            let row = out_w as usize * bpp;
-            for (y, dst) in buf.chunks_exact_mut(row).enumerate() {
-                let start = ((window.y as usize + y) * sw as usize + window.x as usize) * bpp;
-                dst.copy_from_slice(&src[start..start + row]);
-            }
-            return Ok(());
-        }
-        let pt = Self::pixel_type(format);
-        let src_image = fir::images::ImageRef::new(sw, sh, src, pt)
-            .map_err(|e| SensorError::Invalid(format!("frame store: {e}")))?;
-        let mut dst_image = fir::images::Image::from_slice_u8(out_w, out_h, buf, pt)
-            .map_err(|e| SensorError::Invalid(format!("sink buffer: {e}")))?;
-        let options = fir::ResizeOptions::new()
-            .resize_alg(fir::ResizeAlg::Convolution(fir::FilterType::Box))
-            .crop(
-                f64::from(window.x),
-                f64::from(window.y),
-                f64::from(window.width),
-                f64::from(window.height),
-            );
-        self.resizer.resize(&src_image, &mut dst_image, &options).map_err(sink_err)
+        write_window(&self.store, &mut self.resizer, stream, window, out, sink)
     }
 
     fn meta(
