@@ -67,21 +67,28 @@ clippy_driver=$(rustup which clippy-driver 2>/dev/null || command -v clippy-driv
 export RUSTC_WORKSPACE_WRAPPER=$clippy_driver
 export CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
 
+# `tests` selects the test targets: all of them, or the tier's.
 case "$tier" in
-  all)   features=$all_features; select=(--workspace) ;;
-  quick) features=""; select=(--workspace) ;;
+  all)   features=$all_features; tests=(--tests) ;;
+  quick) features=""; tests=(--tests) ;;
   *)     features="fovea_system_tests/$tier"
          mapfile -t targets < <(python3 -c 'import json, sys; print("\n".join(json.loads(sys.argv[1])[sys.argv[2]]))' "$tiers_json" "$tier")
-         select=(-p fovea_system_tests)
-         for t in "${targets[@]}"; do select+=(--test "$t"); done ;;
+         tests=()
+         for t in "${targets[@]}"; do tests+=(--test "$t"); done ;;
 esac
 feature_args=()
 [[ -n "$features" ]] && feature_args=(--features "$features")
 
 # The system tests start the real binaries and load the GStreamer plugin (libgstfovea.so):
-# build them first (same features as the tests, so nothing is built twice).
-step "cargo build --workspace --bins --lib"
-cargo build --workspace --bins --lib --locked "${feature_args[@]}"
+# build them first, in the same command as the test executables. One command, the same
+# packages (`--workspace`) and the same features as the run below: cargo then resolves one
+# set of features, dev-dependencies' included. Built apart, `cargo build --bins --lib` left
+# out proptest's regex-syntax features, and the test run rebuilt regex, tracing-subscriber,
+# zenoh and fovea_daemon with them (about 265 s of CPU on a clean CI run).
+step "cargo build --workspace --bins --lib ${tests[*]} ${feature_args[*]}"
+cargo build --workspace --bins --lib "${tests[@]}" --locked "${feature_args[@]}"
+select=(--workspace)
+[[ $tier == all || $tier == quick ]] || select+=("${tests[@]}")
 step "cargo test ${select[*]} ${feature_args[*]}"
 tests_rc=0
 cargo test "${select[@]}" --locked --no-fail-fast "${feature_args[@]}" || tests_rc=$?
