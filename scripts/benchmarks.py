@@ -434,6 +434,15 @@ def page(res, prev_ttff):
           f"README command 1 (`scripts/run-mock.sh`) on a fresh clone, from the clone to "
           f"fovead's first stats line: **{s // 60} min {s % 60} s** (crates already downloaded, "
           f"Debian packages already installed). `scripts/benchmarks.py --ttff` measures it again.")
+        earlier = prev_ttff.get("earlier", [])
+        if earlier:
+            w("")
+            w("Earlier measurements by the same script (the machine's speed differs between "
+              "sessions):")
+            w("")
+            for e in earlier:
+                w(f"- {e['date']}, commit {e['commit']}: {e['seconds']} s"
+                  + (f" ({e['note']})" if e.get("note") else ""))
     else:
         w("Not measured yet: `scripts/benchmarks.py --ttff`.")
     w("")
@@ -475,7 +484,14 @@ def main():
     res["render"] = renderer()
     res["daemon"] = [daemon(label, c, a.seconds) for label, c in CONFIGS]
     res["runtime"] = runtime()
-    res["ttff"] = ttff() if a.ttff else prev.get("ttff")
+    res["ttff"] = prev.get("ttff")
+    if a.ttff:
+        # The new figure; the earlier ones stay beside it (the machine's speed varies by
+        # up to 2x between sessions, so one figure alone says little).
+        new, old = ttff(), prev.get("ttff")
+        if old:
+            new["earlier"] = [{k: v for k, v in old.items() if k != "earlier"}] + old.get("earlier", [])
+        res["ttff"] = new
     Path(a.out).write_text(page(res, res["ttff"]))
     Path(a.json).write_text(json.dumps(res, indent=1, ensure_ascii=False) + "\n")
     say(f"wrote {a.out} and {a.json}")
