@@ -171,13 +171,13 @@ impl Renderer {
             self.copy_tiles(state.view, key, image);
         } else if let Some(i) = self.stored.iter().position(|s| s.key == key) {
             let s = self.stored.remove(i);
-            copy_rows(&s.bytes, image);
+            copy_rows(&s.bytes, image, self.threads);
             self.stored.insert(0, s);
         } else if self.seen.contains(&key) {
             self.seen.retain(|k| *k != key);
             let bytes =
                 self.background(state.view, window, image.width, image.height, image.layout);
-            copy_rows(&bytes, image);
+            copy_rows(&bytes, image, self.threads);
             self.stored.insert(0, Stored { key, bytes });
             self.stored.truncate(REQUESTS_MAX);
         } else {
@@ -338,8 +338,12 @@ fn background_of(
 }
 
 /// Copies packed rows into `image` (of the same size and layout), row by row.
-fn copy_rows(bytes: &[u8], image: &mut ImageMut<'_>) {
+fn copy_rows(bytes: &[u8], image: &mut ImageMut<'_>, threads: usize) {
     let row = image.width as usize * image.layout.bytes_per_pixel();
+    if image.stride == row {
+        crate::render::copy_bytes(&mut image.data[..bytes.len()], bytes, threads);
+        return;
+    }
     for (oy, src) in bytes.chunks_exact(row).enumerate() {
         let dst = oy * image.stride;
         image.data[dst..dst + row].copy_from_slice(src);

@@ -764,6 +764,28 @@ impl Scene {
 
 /// Most threads one render uses.
 pub const MAX_THREADS: usize = 16;
+/// Copies at least this long are split over threads by [`copy_bytes`].
+const PARALLEL_COPY_BYTES: usize = 8 << 20;
+
+/// Copies `src` into `dst` (same length) on up to `threads` threads when it is at least
+/// 8 MiB (a 200 MP profile's 37.7 MB frame: one core's copy was a tenth of its capture path),
+/// on the calling thread and without allocating otherwise.
+///
+/// # Panics
+/// When the lengths differ, as `copy_from_slice` does.
+pub fn copy_bytes(dst: &mut [u8], src: &[u8], threads: usize) {
+    let threads = threads.clamp(1, MAX_THREADS);
+    if threads == 1 || src.len() < PARALLEL_COPY_BYTES || dst.len() != src.len() {
+        dst.copy_from_slice(src);
+        return;
+    }
+    let part = src.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        for (d, s) in dst.chunks_mut(part).zip(src.chunks(part)) {
+            scope.spawn(move || d.copy_from_slice(s));
+        }
+    });
+}
 /// Images smaller than this are rendered on the calling thread (a thread costs more).
 const PARALLEL_PIXELS: u64 = 1 << 18;
 /// Rows of one band handed to a thread.

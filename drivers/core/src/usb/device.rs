@@ -514,7 +514,7 @@ impl DeviceCore {
             height: out_h as u16,
             stride: out_w * bpp,
             plan_id,
-            payload_crc32: crc32fast::hash(&self.payload[..len]),
+            payload_crc32: super::protocol::payload_crc32(&self.payload[..len]),
         };
         self.payload_len = len;
         match header.encode() {

@@ -172,6 +172,8 @@ struct Shared {
     /// Frames whose header the device has begun to serve.
     frames_begun: u64,
     injected: InjectedFaults,
+    /// Threads for copying a large payload into the host's buffer (every core).
+    copy_threads: usize,
 }
 
 impl Shared {
@@ -340,6 +342,7 @@ impl MockUsbDevice {
             replug_at: None,
             frames_begun: 0,
             injected: InjectedFaults::default(),
+            copy_threads: std::thread::available_parallelism().map_or(1, usize::from),
         }));
         Ok(Self { shared, generation: 0 })
     }
@@ -508,7 +511,9 @@ impl MockUsbDevice {
         let available =
             end_after.map_or(pending.len(), |k| k.saturating_sub(sent).min(pending.len()));
         let n = available.min(buf.len());
-        buf[..n].copy_from_slice(&pending[..n]);
+        // A 200 MP frame's payload is copied on every core (a real device's DMA costs the
+        // host nothing; this copy is the emulation's).
+        fovea_scene::render::copy_bytes(&mut buf[..n], &pending[..n], s.copy_threads);
         let short_end = end_after.is_some() && n == available;
         let complete = s.core.consume(n, short_end);
         if complete && kind == TransferKind::Header {

@@ -730,7 +730,7 @@ impl FrameHeader {
                 need: self.payload_len as usize,
             });
         }
-        let actual = crc32fast::hash(payload);
+        let actual = payload_crc32(payload);
         if actual != self.payload_crc32 {
             return Err(ProtocolError::PayloadCrc { expected: self.payload_crc32, actual });
         }
@@ -738,9 +738,59 @@ impl FrameHeader {
     }
 }
 
+/// Payloads at least this long get their CRC computed on several threads.
+const PARALLEL_CRC_BYTES: usize = 8 << 20;
+/// Most threads one payload's CRC uses.
+const CRC_THREADS_MAX: usize = 4;
+
+/// The CRC-32 (IEEE) of a frame payload, as in the header's `payload_crc32`.
+///
+/// A 200 MP profile's 37.7 MB frame takes about 8 ms on one core, and the device and the host
+/// each compute it once per frame on the capture path: payloads of 8 MiB and more are split
+/// into one part per core (at most 4), hashed on scoped threads and combined, which gives the
+/// same value. Smaller payloads are hashed on the calling thread, without allocating.
+pub fn payload_crc32(payload: &[u8]) -> u32 {
+    let threads = if payload.len() < PARALLEL_CRC_BYTES {
+        1
+    } else {
+        std::thread::available_parallelism().map_or(1, usize::from).min(CRC_THREADS_MAX)
+    };
+    if threads <= 1 {
+        return crc32fast::hash(payload);
+    }
+    let part = payload.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = payload
+            .chunks(part)
+            .map(|chunk| {
+                scope.spawn(move || {
+                    let mut h = crc32fast::Hasher::new();
+                    h.update(chunk);
+                    h
+                })
+            })
+            .collect();
+        let mut total = crc32fast::Hasher::new();
+        for h in handles {
+            // A part that panicked would have panicked on one thread too: pass it on.
+            total.combine(&h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        }
+        total.finalize()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn payload_crc_on_threads_equals_one_pass() {
+        for len in [0, 1, PARALLEL_CRC_BYTES - 1, PARALLEL_CRC_BYTES, PARALLEL_CRC_BYTES + 12_345] {
+            let bytes: Vec<u8> =
+                (0..len).map(|i| (i as u32).wrapping_mul(2_654_435_761).to_le_bytes()[3]).collect();
+            assert_eq!(payload_crc32(&bytes), crc32fast::hash(&bytes), "length {len}");
+        }
+    }
 
     fn header(payload: &[u8]) -> FrameHeader {
         FrameHeader {
@@ -755,7 +805,7 @@ mod tests {
             height: 2,
             stride: 12,
             plan_id: 9,
-            payload_crc32: crc32fast::hash(payload),
+            payload_crc32: payload_crc32(payload),
         }
     }
 
