@@ -153,6 +153,18 @@ def proc_status(pid, key):
     return None
 
 
+def daemon_measured(label, config, seconds):
+    """`daemon`, run once more when fovea stat's window was cut; fails the second time."""
+    for attempt in (1, 2):
+        got = daemon(label, config, seconds)
+        if got is not None:
+            return got
+        say(f"daemon {label}: fovea stat printed more than one report (a presence change cut "
+            f"its window; see {LOGS / ('stat-' + label.replace(' ', '') + '.log')})"
+            + ("; running it again" if attempt == 1 else ""))
+    sys.exit(f"daemon {label}: fovea stat's window was cut twice")
+
+
 def daemon(label, config, seconds):
     cfg = tomllib.loads((ROOT / config).read_text())
     camera = cfg.get("camera", {}).get("name", "mock0")
@@ -180,9 +192,16 @@ def daemon(label, config, seconds):
         except subprocess.TimeoutExpired:
             p.kill()
         log.close()
+    (LOGS / f"stat-{label.replace(' ', '')}.log").write_text(stat.stdout + "\n--- stderr ---\n"
+                                                            + stat.stderr)
     reports = [json.loads(x) for x in stat.stdout.splitlines() if x.startswith("{")]
     if not reports:
         sys.exit(f"fovea stat printed nothing for {config}: {stat.stderr[-500:]}")
+    if len(reports) > 1:
+        # fovea stat reports at once when the daemon's presence changes, which starts a new
+        # window: the last report then covers only the end of the run (seen once, on
+        # 2026-12-24: FFoV 35.9 fps and ROI 0.0 over a tenth of a second). Not a measurement.
+        return None
     r = reports[-1]
     streams = {s["stream"]: s for s in r["streams"]}
     d = r.get("daemon") or {}
@@ -482,7 +501,7 @@ def main():
     res["transport"] = transport()
     res["loan"] = loans()
     res["render"] = renderer()
-    res["daemon"] = [daemon(label, c, a.seconds) for label, c in CONFIGS]
+    res["daemon"] = [daemon_measured(label, c, a.seconds) for label, c in CONFIGS]
     res["runtime"] = runtime()
     res["ttff"] = prev.get("ttff")
     if a.ttff:
