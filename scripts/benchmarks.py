@@ -199,8 +199,10 @@ def daemon(label, config, seconds):
         sys.exit(f"fovea stat printed nothing for {config}: {stat.stderr[-500:]}")
     if len(reports) > 1:
         # fovea stat reports at once when the daemon's presence changes, which starts a new
-        # window: the last report then covers only the end of the run (seen once, on
-        # 2026-12-24: FFoV 35.9 fps and ROI 0.0 over a tenth of a second). Not a measurement.
+        # window: the last report then covers only the end of the run. Not a measurement.
+        # (On 2026-12-24 one run reported FFoV 35.9 fps and ROI 0.0 with 1205 frames in all,
+        # as a last window of about 0.08 s with 3 FFoV frames would; stat's output was not
+        # kept then, so this cause is likely, not shown.)
         return None
     r = reports[-1]
     streams = {s["stream"]: s for s in r["streams"]}
