@@ -502,6 +502,34 @@ impl RoadRow {
     }
 }
 
+/// Coverage of a rounded box (see [`sd_box`]) by a footprint of width `f`, with the box
+/// evaluated only where the footprint can reach it: a point more than `f` outside the box's
+/// bounds in `x` or `y` is at least that far from the box, where the coverage is exactly 0.
+/// So the value is the same as `edge_coverage(sd_box(..), f)` everywhere.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn box_coverage(px: f32, py: f32, cx: f32, cy: f32, hx: f32, hy: f32, r: f32, f: f32) -> f32 {
+    if (px - cx).abs() - hx > f || (py - cy).abs() - hy > f {
+        return 0.0;
+    }
+    edge_coverage(sd_box(px, py, cx, cy, hx, hy, r), f)
+}
+
+/// The same for a circle.
+#[inline]
+fn circle_coverage(px: f32, py: f32, cx: f32, cy: f32, r: f32, f: f32) -> f32 {
+    if (px - cx).abs() - r > f || (py - cy).abs() - r > f {
+        return 0.0;
+    }
+    edge_coverage(sd_circle(px, py, cx, cy, r), f)
+}
+
+/// `mix(c, colour, t)`, and `c` itself (same bytes once stored) where `t` is 0.
+#[inline]
+fn over(c: Rgb, colour: Rgb, t: f32) -> Rgb {
+    if t > 0.0 { mix(c, colour, t) } else { c }
+}
+
 #[inline]
 fn draw_person(c: Rgb, x: f32, y: f32, f: f32, foot: (f32, f32), scale: f32, kit: &Kit) -> Rgb {
     let lx = (x - foot.0) / scale;
@@ -509,14 +537,16 @@ fn draw_person(c: Rgb, x: f32, y: f32, f: f32, foot: (f32, f32), scale: f32, kit
     let fl = f / scale;
     let socks = [kit.jersey[0] * 0.8, kit.jersey[1] * 0.8, kit.jersey[2] * 0.8];
     let mut c = c;
+    // Each part is drawn only where its footprint-widened bounds reach (most pixels of a
+    // player's box lie on one or two of its twelve parts).
     for cx in [-4.6f32, 4.6] {
-        c = mix(c, kit.skin, edge_coverage(sd_box(lx, ly, cx, -17.5, 3.4, 8.5, 1.0), fl));
-        c = mix(c, socks, edge_coverage(sd_box(lx, ly, cx, -5.5, 3.6, 3.5, 1.0), fl));
-        c = mix(c, kit.boots, edge_coverage(sd_box(lx, ly, cx, -1.0, 3.8, 1.2, 0.8), fl));
+        c = over(c, kit.skin, box_coverage(lx, ly, cx, -17.5, 3.4, 8.5, 1.0, fl));
+        c = over(c, socks, box_coverage(lx, ly, cx, -5.5, 3.6, 3.5, 1.0, fl));
+        c = over(c, kit.boots, box_coverage(lx, ly, cx, -1.0, 3.8, 1.2, 0.8, fl));
     }
-    c = mix(c, kit.shorts, edge_coverage(sd_box(lx, ly, 0.0, -30.5, 9.5, 6.5, 2.0), fl));
-    let jersey = edge_coverage(sd_box(lx, ly, 0.0, -46.5, 11.5, 11.5, 4.0), fl);
-    c = mix(c, kit.jersey, jersey);
+    c = over(c, kit.shorts, box_coverage(lx, ly, 0.0, -30.5, 9.5, 6.5, 2.0, fl));
+    let jersey = box_coverage(lx, ly, 0.0, -46.5, 11.5, 11.5, 4.0, fl);
+    c = over(c, kit.jersey, jersey);
     if kit.number_len > 0 && jersey > 0.0 {
         // The shirt number: white, 9 units tall, centred on the chest.
         const CAP: f32 = 9.0;
@@ -533,8 +563,8 @@ fn draw_person(c: Rgb, x: f32, y: f32, f: f32, foot: (f32, f32), scale: f32, kit
         );
         c = mix(c, [0.97, 0.97, 0.95], ink * jersey);
     }
-    c = mix(c, kit.skin, edge_coverage(sd_circle(lx, ly, 0.0, -64.5, 7.0), fl));
-    mix(c, kit.hair, edge_coverage(sd_circle(lx, ly, 0.0, -68.5, 5.0), fl))
+    c = over(c, kit.skin, circle_coverage(lx, ly, 0.0, -64.5, 7.0, fl));
+    over(c, kit.hair, circle_coverage(lx, ly, 0.0, -68.5, 5.0, fl))
 }
 
 #[inline]
