@@ -133,34 +133,61 @@ struct Presence {
     restarts: u64,
     /// A restart not yet reported.
     restarted: bool,
+    /// Checks in a row that found no live daemon node.
+    missing: u32,
 }
 
 const PRESENCE_EVERY: Duration = Duration::from_millis(200);
+/// Checks in a row without a live daemon node before it counts as gone: one listing that
+/// misses the node is not a dead daemon (a report on presence cuts the statistics window).
+const GONE_AFTER: u32 = 2;
+
+/// What one look at the daemon's node found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Seen {
+    /// Alive, with this process id.
+    Alive(Option<i32>),
+    /// Not readable by this user: nothing known either way.
+    Unknown,
+    /// Dead (killed: its node is still there) or removed (stopped).
+    Absent,
+}
 
 impl Presence {
     /// Looks at the daemon's node; true when what is known changed (gone, back, restarted).
     fn check(&mut self, shm: &Shm, camera: &CameraName) -> bool {
         use fovea_shm::admin::{Liveness, daemon_node};
         let Ok(node) = daemon_node(shm.config(), camera) else { return false };
-        match node {
-            Some(n) if n.liveness == Liveness::Alive => {
-                let restarted = self.pid.is_some() && n.pid != self.pid;
+        self.observe(match node {
+            Some(n) if n.liveness == Liveness::Alive => Seen::Alive(n.pid),
+            Some(n) if n.liveness == Liveness::Unknown => Seen::Unknown,
+            _ => Seen::Absent,
+        })
+    }
+
+    /// Takes one look's result; true when what is known changed.
+    fn observe(&mut self, seen: Seen) -> bool {
+        match seen {
+            Seen::Alive(pid) => {
+                self.missing = 0;
+                let restarted = self.pid.is_some() && pid != self.pid;
                 let changed = self.gone || restarted;
                 if restarted {
                     self.restarts += 1;
                     self.restarted = true;
                 }
-                self.pid = n.pid;
+                self.pid = pid;
                 self.gone = false;
                 changed
             }
-            // Not readable by this user: nothing known either way.
-            Some(n) if n.liveness == Liveness::Unknown => false,
-            // Dead (killed: its node is still there) or removed (stopped).
-            _ => {
-                let changed = !self.gone;
+            Seen::Unknown => false,
+            Seen::Absent => {
+                self.missing = self.missing.saturating_add(1);
+                if self.missing < GONE_AFTER || self.gone {
+                    return false;
+                }
                 self.gone = true;
-                changed
+                true
             }
         }
     }
@@ -470,6 +497,26 @@ fn print_report(r: &Report, json: bool) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_look_without_the_daemon_is_not_gone() {
+        let mut p = Presence::default();
+        assert!(!p.observe(Seen::Alive(Some(7))));
+        // A single listing that misses the node changes nothing.
+        assert!(!p.observe(Seen::Absent));
+        assert!(!p.observe(Seen::Alive(Some(7))));
+        assert!(!p.gone);
+        // Two in a row: gone, reported once.
+        assert!(!p.observe(Seen::Absent));
+        assert!(p.observe(Seen::Absent));
+        assert!(!p.observe(Seen::Absent));
+        assert_eq!(p.name(), "gone");
+        // Back with another process: a change, and a restart.
+        assert!(p.observe(Seen::Alive(Some(8))));
+        assert_eq!((p.restarts, p.name()), (1, "restarted"));
+        assert!(!p.observe(Seen::Unknown));
+        assert_eq!(p.name(), "running");
+    }
 
     #[test]
     fn control_delay_is_counted_once_per_plan_at_its_first_frame() {
