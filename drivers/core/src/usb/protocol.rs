@@ -750,10 +750,14 @@ const CRC_THREADS_MAX: usize = 4;
 /// into one part per core (at most 4), hashed on scoped threads and combined, which gives the
 /// same value. Smaller payloads are hashed on the calling thread, without allocating.
 pub fn payload_crc32(payload: &[u8]) -> u32 {
+    // The core count is looked up once (on Linux it reads the cgroup's CPU limits).
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
     let threads = if payload.len() < PARALLEL_CRC_BYTES {
         1
     } else {
-        std::thread::available_parallelism().map_or(1, usize::from).min(CRC_THREADS_MAX)
+        *THREADS.get_or_init(|| {
+            std::thread::available_parallelism().map_or(1, usize::from).min(CRC_THREADS_MAX)
+        })
     };
     if threads <= 1 {
         return crc32fast::hash(payload);
