@@ -143,6 +143,13 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
     Ok((by_op, total * 1e3 / runs as f64))
 }
 
+/// The file name of a model path, for the tables (the whole path when it has none).
+fn file_name(model: &Path) -> String {
+    model
+        .file_name()
+        .map_or_else(|| model.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -586,10 +593,11 @@ fn main() -> anyhow::Result<()> {
         "| component | parameters | GFLOPs / call | threads | tract ms | onnxruntime ms | tract / onnxruntime | paper (i7-7700HQ) ms |"
     );
     println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
-    for (_, rows, f) in &detectors {
+    for (model, rows, f) in &detectors {
         for r in rows {
             println!(
-                "| YOLO-11n saliency detector, {}x{} input | {:.2}M | {:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
+                "| YOLO-11n saliency detector `{}`, {}x{} input | {:.2}M | {:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
+                file_name(model),
                 f.input_width,
                 f.input_height,
                 f.parameters as f64 / 1e6,
@@ -639,12 +647,17 @@ fn main() -> anyhow::Result<()> {
             r.threads, r.tract_sum, r.ort_sum
         );
     }
-    for (_, rows, f) in &detectors {
+    for (model, rows, f) in &detectors {
         for r in rows {
             let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
             println!(
-                "\noutput check, detector {}x{} ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
-                f.input_width, f.input_height, r.threads, r.tract_sum, r.ort_sum
+                "\noutput check, detector `{}` {}x{} ({} threads): sum of output 0, tract {:.4e} vs onnxruntime {:.4e} (relative difference {rel:.1e})",
+                file_name(model),
+                f.input_width,
+                f.input_height,
+                r.threads,
+                r.tract_sum,
+                r.ort_sum
             );
         }
     }
@@ -686,11 +699,11 @@ fn main() -> anyhow::Result<()> {
             "\nend-to-end control delay at 30 fps (daemon with the mock sensor, detector, tracker, policy `largest`; frames from a plan's source frame to the first frame it commanded; paper: about 12.8 frames)\n"
         );
         println!(
-            "| detector input | detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
+            "| detector (input) | detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
         );
         println!("| --- | ---: | ---: | ---: | ---: | ---: |");
         for (model, _, f) in &detectors {
-            let size = format!("{}x{}", f.input_width, f.input_height);
+            let size = format!("`{}` ({}x{})", file_name(model), f.input_width, f.input_height);
             for &threads in &args.delay_threads {
                 eprintln!(
                     "running the daemon for {} s (detector {size}, threads {threads}) for the control delay ...",
