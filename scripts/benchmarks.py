@@ -153,6 +153,11 @@ def proc_status(pid, key):
     return None
 
 
+def log_of(kind, label):
+    """The kept output of one daemon row (`kind`: daemon or stat)."""
+    return LOGS / f"{kind}-{label.replace(' ', '')}.log"
+
+
 def daemon_measured(label, config, seconds):
     """`daemon`, run once more when fovea stat's window was cut; fails the second time."""
     for attempt in (1, 2):
@@ -160,7 +165,7 @@ def daemon_measured(label, config, seconds):
         if got is not None:
             return got
         say(f"daemon {label}: fovea stat printed more than one report (a presence change cut "
-            f"its window; see {LOGS / ('stat-' + label.replace(' ', '') + '.log')})"
+            f"its window; see {log_of('stat', label)})"
             + ("; running it again" if attempt == 1 else ""))
     sys.exit(f"daemon {label}: fovea stat's window was cut twice")
 
@@ -168,7 +173,7 @@ def daemon_measured(label, config, seconds):
 def daemon(label, config, seconds):
     cfg = tomllib.loads((ROOT / config).read_text())
     camera = cfg.get("camera", {}).get("name", "mock0")
-    log = open(LOGS / f"daemon-{label.replace(' ', '')}.log", "w")
+    log = open(log_of("daemon", label), "w")
     say(f"daemon {label}: fovead --config {config} for {seconds} s")
     p = subprocess.Popen([REL / "fovead", "--config", config], cwd=ROOT, stdout=log,
                          stderr=subprocess.STDOUT)
@@ -192,8 +197,7 @@ def daemon(label, config, seconds):
         except subprocess.TimeoutExpired:
             p.kill()
         log.close()
-    (LOGS / f"stat-{label.replace(' ', '')}.log").write_text(stat.stdout + "\n--- stderr ---\n"
-                                                            + stat.stderr)
+    log_of("stat", label).write_text(stat.stdout + "\n--- stderr ---\n" + stat.stderr)
     reports = [json.loads(x) for x in stat.stdout.splitlines() if x.startswith("{")]
     if not reports:
         sys.exit(f"fovea stat printed nothing for {config}: {stat.stderr[-500:]}")
