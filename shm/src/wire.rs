@@ -30,7 +30,7 @@ pub const STREAM_COMPOSITE: u32 = 3;
 pub mod frame_flags {
     /// No plan entry named this frame; the previous ROI was held.
     pub const ROI_HELD: u32 = 1 << 0;
-    /// No plan applied yet: the sensor's default (centred) ROI.
+    /// No plan entry has named a frame yet: the sensor's default (centred) ROI.
     pub const ROI_DEFAULT: u32 = 1 << 1;
     /// First frame after the driver reconnected to the device.
     pub const RECONNECTED: u32 = 1 << 2;

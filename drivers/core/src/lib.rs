@@ -13,11 +13,14 @@
 //! - [`soft`]: [`SoftSensor`](soft::SoftSensor), software foveation (FFoV by downsampling, ROI
 //!   by cropping) over any [`FrameSource`](soft::FrameSource), with format conversion.
 //! - [`replay`]: [`ReplaySource`](replay::ReplaySource), image folders and Y4M files.
+//! - [`schedule`]: plan validation and the ROI schedule by sequence, the one implementation
+//!   the mock device, the software sensor and the evaluation use.
 //! - [`clock`]: CLOCK_MONOTONIC helpers.
 
 pub mod clock;
 pub mod error;
 pub mod replay;
+pub mod schedule;
 pub mod sensor;
 pub mod soft;
 pub mod usb;

@@ -189,7 +189,8 @@ pub struct RoiSchedule {
 pub mod flags {
     /// No plan entry named this frame; the previous ROI was held.
     pub const ROI_HELD: u32 = 1 << 0;
-    /// No plan has been applied yet: the ROI is the sensor's default (centre).
+    /// No plan entry has named a frame yet (since the streams were configured): the ROI is the
+    /// sensor's default (centre).
     pub const ROI_DEFAULT: u32 = 1 << 1;
     /// The first frame after the driver (re)connected to the device.
     pub const RECONNECTED: u32 = 1 << 2;
@@ -228,9 +229,10 @@ pub struct FrameMeta {
     pub driver_sequence: u64,
 }
 
-/// Checks a plan against the applied configuration and the sensor: id not 0, at most
-/// `info.max_schedule_len` targets, strictly increasing sequences, every rectangle of the
-/// configured ROI size and inside the sensor.
+/// Checks a plan against the applied configuration and the sensor
+/// ([`crate::schedule::validate_plan`]: id not 0, at most `info.max_schedule_len` targets,
+/// strictly increasing sequences, every rectangle of the configured ROI size and inside the
+/// sensor).
 ///
 /// # Errors
 /// [`SensorError::Invalid`] naming the first problem.
@@ -239,36 +241,13 @@ pub fn validate_schedule(
     cfg: &StreamConfig,
     info: &SensorInfo,
 ) -> Result<(), SensorError> {
-    if plan.plan_id == 0 {
-        return Err(SensorError::Invalid("plan id 0 is reserved".into()));
-    }
-    if plan.targets.len() > info.max_schedule_len {
-        return Err(SensorError::Invalid(format!(
-            "plan has {} targets; this sensor takes at most {}",
-            plan.targets.len(),
-            info.max_schedule_len
-        )));
-    }
-    let mut prev: Option<u64> = None;
-    for t in &plan.targets {
-        if prev.is_some_and(|p| t.sequence <= p) {
-            return Err(SensorError::Invalid("plan targets must be strictly increasing".into()));
-        }
-        prev = Some(t.sequence);
-        if (t.rect.width, t.rect.height) != (cfg.roi_width, cfg.roi_height) {
-            return Err(SensorError::Invalid(format!(
-                "plan rectangle {}x{} differs from the configured ROI {}x{}",
-                t.rect.width, t.rect.height, cfg.roi_width, cfg.roi_height
-            )));
-        }
-        if !t.rect.fits_in(info.width, info.height) {
-            return Err(SensorError::Invalid(format!(
-                "plan rectangle {:?} leaves the sensor",
-                t.rect
-            )));
-        }
-    }
-    Ok(())
+    let limits = crate::schedule::PlanLimits {
+        roi: (cfg.roi_width, cfg.roi_height),
+        sensor: (info.width, info.height),
+        max_targets: info.max_schedule_len,
+    };
+    crate::schedule::validate_plan(plan.plan_id, &plan.targets, &limits)
+        .map_err(|e| SensorError::Invalid(e.to_string()))
 }
 
 /// Why a sink could not provide a buffer.

@@ -18,10 +18,9 @@
 //! shared between them (30 readouts/s give 15 frames/s).
 
 mod convert;
-mod schedule;
 
+pub use crate::schedule::RoiScheduler;
 pub use convert::{Chroma, ConvertError, FrameStore, SourceFormat, check_size};
-pub use schedule::RoiScheduler;
 
 use fast_image_resize as fir;
 use fovea_scene::PixelRect;
@@ -599,7 +598,7 @@ impl<S: FrameSource> Sensor for SoftSensor<S> {
             (None, Some(last)) => last + 1,
             (None, None) => 0,
         };
-        self.scheduler.apply(plan, first_open);
+        self.scheduler.apply_schedule(plan, first_open);
         self.counters.schedules += 1;
         Ok(())
     }

@@ -11,6 +11,7 @@ use super::protocol::{
     DeviceInfo, DeviceStatus, FrameHeader, PlanMessage, ProtocolError, Request, StreamSetup,
     format_code,
 };
+use crate::schedule::{PlanLimits, RoiScheduler, validate_plan};
 use crate::sensor::{PixelFormat, StreamKind, flags};
 
 /// How the device paces frames.
@@ -88,14 +89,7 @@ pub enum TransferKind {
     Payload,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Entry {
-    sequence: u64,
-    rect: PixelRect,
-    plan_id: u64,
-}
-
-/// The software sensor.
+/// The device side of the emulated sensor (the software model of its firmware).
 #[derive(Debug)]
 pub struct DeviceCore {
     /// The scene, rendered with a still camera's background drawn once.
@@ -109,10 +103,8 @@ pub struct DeviceCore {
     /// Stream of the next frame to produce within `sequence`.
     next_stream: StreamKind,
     frame_timestamp_ns: u64,
-    schedule: Vec<Entry>,
-    roi: PixelRect,
-    roi_plan: u64,
-    plan_seen: bool,
+    /// The ROI windows by sequence (the default window: the configured centre).
+    schedule: RoiScheduler,
     payload: Vec<u8>,
     header: [u8; FrameHeader::LEN],
     /// Length of the current frame's payload (kept apart from the header bytes, which fault
@@ -131,7 +123,15 @@ impl DeviceCore {
     pub fn new(settings: DeviceSettings) -> Result<Self, SceneError> {
         let scene = Scene::new(settings.scene.clone())?;
         let (w, h) = (settings.scene.sensor_width, settings.scene.sensor_height);
-        let roi = PixelRect::centred_at(f64::from(w) / 2.0, f64::from(h) / 2.0, w / 4, h / 4, w, h);
+        let mut schedule = RoiScheduler::with_capacity(2 * PlanMessage::MAX_ENTRIES);
+        schedule.reset(PixelRect::centred_at(
+            f64::from(w) / 2.0,
+            f64::from(h) / 2.0,
+            w / 4,
+            h / 4,
+            w,
+            h,
+        ));
         Ok(Self {
             // Large read-outs (a 200 MP sensor's) are rendered on every core; the default
             // sizes stay on the calling thread.
@@ -144,10 +144,7 @@ impl DeviceCore {
             sequence: 0,
             next_stream: StreamKind::Ffov,
             frame_timestamp_ns: 0,
-            schedule: Vec::with_capacity(2 * PlanMessage::MAX_ENTRIES),
-            roi,
-            roi_plan: 0,
-            plan_seen: false,
+            schedule,
             payload: Vec::new(),
             header: [0; FrameHeader::LEN],
             payload_len: 0,
@@ -163,11 +160,16 @@ impl DeviceCore {
         self.streaming = false;
         self.sequence = 0;
         self.next_stream = StreamKind::Ffov;
-        self.schedule.clear();
-        self.roi =
-            PixelRect::centred_at(f64::from(w) / 2.0, f64::from(h) / 2.0, w / 4, h / 4, w, h);
-        self.roi_plan = 0;
-        self.plan_seen = false;
+        // A fresh schedule: its late count starts again with the status counters.
+        self.schedule = RoiScheduler::with_capacity(2 * PlanMessage::MAX_ENTRIES);
+        self.schedule.reset(PixelRect::centred_at(
+            f64::from(w) / 2.0,
+            f64::from(h) / 2.0,
+            w / 4,
+            h / 4,
+            w,
+            h,
+        ));
         self.current = None;
         self.status = DeviceStatus::default();
     }
@@ -324,14 +326,17 @@ impl DeviceCore {
             .unwrap_or(0);
         self.payload.resize(largest, 0);
         // Keep the current ROI's centre, at the new size.
+        let current = self.schedule.window();
         let (cx, cy) = (
-            f64::from(self.roi.x) + f64::from(self.roi.width) / 2.0,
-            f64::from(self.roi.y) + f64::from(self.roi.height) / 2.0,
+            f64::from(current.x) + f64::from(current.width) / 2.0,
+            f64::from(current.y) + f64::from(current.height) / 2.0,
         );
-        if s.roi_enabled() {
-            self.roi = PixelRect::centred_at(cx, cy, s.roi_width, s.roi_height, w, h);
-        }
-        self.schedule.clear();
+        let default = if s.roi_enabled() {
+            PixelRect::centred_at(cx, cy, s.roi_width, s.roi_height, w, h)
+        } else {
+            current
+        };
+        self.schedule.reset(default);
         self.setup = Some(s);
         Ok(())
     }
@@ -339,38 +344,17 @@ impl DeviceCore {
     fn apply_plan(&mut self, plan: &PlanMessage) -> Result<(), DeviceError> {
         let setup =
             self.setup.ok_or_else(|| DeviceError::Refused("plan before SET_STREAMS".into()))?;
-        let (w, h) = (self.sensor_width(), self.sensor_height());
-        for t in &plan.targets {
-            if t.rect.width != setup.roi_width || t.rect.height != setup.roi_height {
-                return Err(DeviceError::Refused(format!(
-                    "plan rectangle {}x{} differs from the configured ROI {}x{}",
-                    t.rect.width, t.rect.height, setup.roi_width, setup.roi_height
-                )));
-            }
-            if !t.rect.fits_in(w, h) {
-                return Err(DeviceError::Refused(format!(
-                    "plan rectangle {:?} leaves the sensor",
-                    t.rect
-                )));
-            }
-        }
+        let limits = PlanLimits {
+            roi: (setup.roi_width, setup.roi_height),
+            sensor: (self.sensor_width(), self.sensor_height()),
+            max_targets: PlanMessage::MAX_ENTRIES,
+        };
+        validate_plan(plan.plan_id, &plan.targets, &limits)
+            .map_err(|e| DeviceError::Refused(e.to_string()))?;
         // The ROI of `sequence` is still to come unless it has already been produced.
         let roi_in_flight = self.next_stream == StreamKind::Roi && self.current.is_some();
         let first_open = if roi_in_flight { self.sequence + 1 } else { self.sequence };
-        let Some(first) = plan.targets.first().map(|t| t.sequence) else { return Ok(()) };
-        // Receding horizon: the new plan replaces everything from its first target on.
-        self.schedule.retain(|e| e.sequence < first);
-        for t in &plan.targets {
-            if t.sequence < first_open {
-                self.status.late_entries += 1;
-                continue;
-            }
-            if self.schedule.len() == self.schedule.capacity() {
-                self.schedule.remove(0);
-            }
-            self.schedule.push(Entry { sequence: t.sequence, rect: t.rect, plan_id: plan.plan_id });
-        }
-        self.plan_seen = true;
+        self.schedule.apply(plan.plan_id, plan.source_sequence, &plan.targets, first_open);
         Ok(())
     }
 
@@ -386,7 +370,12 @@ impl DeviceCore {
 
     /// Counters as `GET_STATUS` would report them.
     pub fn status(&self) -> DeviceStatus {
-        DeviceStatus { streaming: self.streaming, next_sequence: self.sequence, ..self.status }
+        DeviceStatus {
+            streaming: self.streaming,
+            next_sequence: self.sequence,
+            late_entries: self.schedule.late_entries(),
+            ..self.status
+        }
     }
 
     /// Moves past streams that are off or have no frame in this sequence (an ROI only every
@@ -467,24 +456,10 @@ impl DeviceCore {
             }
             StreamKind::Roi => {
                 // Entries for frames already gone are late; the entry for this frame applies.
-                while let Some(e) = self.schedule.first() {
-                    if e.sequence >= self.sequence {
-                        break;
-                    }
-                    self.status.late_entries += 1;
-                    self.schedule.remove(0);
-                }
-                match self.schedule.first() {
-                    Some(e) if e.sequence == self.sequence => {
-                        self.roi = e.rect;
-                        self.roi_plan = e.plan_id;
-                        self.schedule.remove(0);
-                    }
-                    _ if self.plan_seen => frame_flags |= flags::ROI_HELD as u16,
-                    _ => frame_flags |= flags::ROI_DEFAULT as u16,
-                }
+                let applied = self.schedule.take(self.sequence);
+                frame_flags |= applied.flags as u16;
                 frame_flags |= flags::CROP_HARDWARE as u16;
-                (self.roi, setup.roi_output_width, setup.roi_output_height, self.roi_plan)
+                (applied.rect, setup.roi_output_width, setup.roi_output_height, applied.plan_id)
             }
         };
         let bpp = setup.format.bytes_per_pixel();
