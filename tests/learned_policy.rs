@@ -108,18 +108,16 @@ fn learned_policy_plans_on_a_rendered_scene() {
     let policy = |task: &str| {
         let onnx =
             std::fs::read(models().join(format!("policy/fovea-policy-{task}.onnx"))).unwrap();
-        LearnedPolicy::new(SetTransformerNet::new(&onnx, 1).unwrap(), Decode::Argmax)
-    };
-    let mut learned = LearnedModels {
-        encoder: RoiEncoder::new(
+        let encoder = RoiEncoder::new(
             &std::fs::read(models().join("policy/fovea-mobilenetv3-small-roi96.onnx")).unwrap(),
             1,
         )
-        .unwrap(),
-        tracking: policy("tracking"),
-        text: policy("text"),
-        errors: Vec::new(),
+        .unwrap();
+        LearnedPolicy::new(SetTransformerNet::new(&onnx, 1).unwrap(), Decode::Argmax)
+            .with_encoder(encoder)
     };
+    let mut learned =
+        LearnedModels { tracking: policy("tracking"), text: policy("text"), errors: Vec::new() };
     let spec = EvalSpec::parse(
         "frames = 40\nbudgets = [0.125]\nmethods = [\"learned\", \"fixed\"]\ntasks = [\"player\", \"text\"]\ncontrol-delay = 4\n[[scene]]\nseed = 101\ncamera = \"broadcast\"\n[[scene]]\nseed = 102\nkind = \"road\"\nplayers = 6\n",
     )

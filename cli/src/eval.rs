@@ -67,12 +67,13 @@ impl LearnedBytes {
     }
 
     fn load(&self) -> anyhow::Result<LearnedModels> {
+        // Each policy reads its crops with an encoder of its own (the same network).
         let policy = |bytes: &[u8], what: &str| -> anyhow::Result<LearnedPolicy> {
             let net = SetTransformerNet::new(bytes, 1).with_context(|| format!("{what} policy"))?;
-            Ok(LearnedPolicy::new(net, Decode::Argmax))
+            let encoder = RoiEncoder::new(&self.encoder, 1).context("ROI encoder")?;
+            Ok(LearnedPolicy::new(net, Decode::Argmax).with_encoder(encoder))
         };
         Ok(LearnedModels {
-            encoder: RoiEncoder::new(&self.encoder, 1).context("ROI encoder")?,
             tracking: policy(&self.tracking, "tracking")?,
             text: policy(&self.text, "text")?,
             errors: Vec::new(),

@@ -209,8 +209,9 @@ pub fn policy(
                     if i >= u64::from(args.scenes) {
                         return;
                     }
-                    match scene_samples(spec, i, &mut det, &mut enc) {
-                        Ok(v) => {
+                    match scene_samples(spec, i, &mut det, enc) {
+                        Ok((v, back)) => {
+                            enc = back;
                             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
                             eprintln!(
                                 "dataset policy: scene {d}/{} ({} samples, {} misnamed left out), {:.0} s",

@@ -36,6 +36,9 @@ pub struct InferenceStage {
     /// Also send each detection's RoIAlign features on the stride-8 map (the learned policy's
     /// global features).
     pub features: bool,
+    /// With `features`: also the RoIAlign features at this box (sensor pixels), the learned
+    /// policy's conditioning target, in every frame (the planner takes the first frame's).
+    pub condition: Option<fovea_perception::BBox>,
     /// Shared state.
     pub shared: Arc<Shared>,
     /// Stop.
@@ -114,6 +117,7 @@ impl InferenceStage {
                 m.count = n as u32;
             })?;
             let mut global = Vec::new();
+            let mut condition = Vec::new();
             if self.features
                 && let Some(map) = self.detector.feature_map()
             {
@@ -122,12 +126,17 @@ impl InferenceStage {
                 for (i, d) in dets.iter().enumerate() {
                     roi_align(&map, &d.bbox, &mut global[i * n..(i + 1) * n]);
                 }
+                if let Some(b) = self.condition {
+                    condition.resize(n, 0.0);
+                    roi_align(&map, &b.scaled(1.0 / sx, 1.0 / sy), &mut condition);
+                }
             }
             match self.results.try_send(DetectedFrame {
                 sequence,
                 driver_sequence,
                 detections: dets.clone(),
                 global,
+                condition,
             }) {
                 Ok(()) | Err(TrySendError::Full(_)) => {}
                 Err(TrySendError::Disconnected(_)) => break,

@@ -135,11 +135,11 @@ fn load_detector(
 /// was trained on.
 fn check_learned_features(
     l: &config::LearnedSettings,
-    parts: &policy::LearnedParts,
+    parts: &fovea_perception::learned::LearnedPolicy,
     detector: &fovea_perception::detector::ModelFacts,
     detector_path: &std::path::Path,
 ) -> Result<(), DaemonError> {
-    let want = parts.policy.shape().global_dim;
+    let want = parts.shape().global_dim;
     let reason = match detector.feature_channels {
         Some(c) if fovea_perception::learned::roi_align_len(c) == want => return Ok(()),
         Some(c) => format!(
@@ -193,7 +193,7 @@ fn load_models(config: &DaemonConfig) -> Result<Vec<String>, DaemonError> {
         if let Some((d, f)) = &detector {
             check_learned_features(l, &parts, f, &d.model)?;
         }
-        let shape = parts.policy.shape();
+        let shape = parts.shape();
         lines.push(format!(
             "learned policy {} with ROI encoder {}: {} objects, {} frames of history, {} planned",
             l.model.display(),
@@ -206,8 +206,11 @@ fn load_models(config: &DaemonConfig) -> Result<Vec<String>, DaemonError> {
     Ok(lines)
 }
 
-/// Loads the learned policy's two networks (one thread each: they run on the policy thread).
-fn load_learned(l: &config::LearnedSettings) -> Result<policy::LearnedParts, DaemonError> {
+/// Loads the learned policy's two networks (one thread each: they run on the policy thread),
+/// conditioned on the configured box.
+fn load_learned(
+    l: &config::LearnedSettings,
+) -> Result<fovea_perception::learned::LearnedPolicy, DaemonError> {
     use fovea_perception::learned::{Decode, LearnedPolicy, RoiEncoder, SetTransformerNet};
     const MODEL: &str = "policy.learned-model";
     const ENCODER: &str = "policy.roi-encoder";
@@ -244,13 +247,11 @@ fn load_learned(l: &config::LearnedSettings) -> Result<policy::LearnedParts, Dae
         config::LearnedDecode::Argmax => Decode::Argmax,
         config::LearnedDecode::Sample { seed } => Decode::Sample { seed },
     };
-    Ok(policy::LearnedParts {
-        policy: LearnedPolicy::new(net, decode),
-        encoder,
-        condition: l.condition.map(|b| {
-            fovea_perception::BBox::from_xywh(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32)
-        }),
-    })
+    let mut policy = LearnedPolicy::new(net, decode).with_encoder(encoder);
+    policy.set_condition_box(l.condition.map(|b| {
+        fovea_perception::BBox::from_xywh(b[0] as f32, b[1] as f32, b[2] as f32, b[3] as f32)
+    }));
+    Ok(policy)
 }
 
 /// Opens the configured sensor (the built-in mock device, or a USB device through libusb).
@@ -433,23 +434,47 @@ pub fn run_with(
         _ => None,
     };
 
-    let planner = match (&config.policy.kind, policy::make_policy(&config.policy, streams.fps)) {
-        (_, Some(p)) => policy::Planner::Heuristic(p),
-        (PolicyKind::Learned(l), None) => {
-            let parts = load_learned(l)?;
-            if let (Some(det), Some(d)) = (&detector, &config.detector) {
-                check_learned_features(l, &parts, &det.facts(), &d.model)?;
+    let chosen: Box<dyn fovea_perception::policy::Policy + Send> =
+        match (&config.policy.kind, policy::make_policy(&config.policy, streams.fps)) {
+            (_, Some(p)) => p,
+            (PolicyKind::Learned(l), None) => {
+                let parts = load_learned(l)?;
+                if let (Some(det), Some(d)) = (&detector, &config.detector) {
+                    check_learned_features(l, &parts, &det.facts(), &d.model)?;
+                }
+                Box::new(parts)
             }
-            policy::Planner::Learned(Box::new(parts))
-        }
-        (other, None) => {
-            return Err(DaemonError::Stage {
-                stage: "policy",
-                reason: format!("no planner for {other:?}"),
-            });
-        }
+            (other, None) => {
+                return Err(DaemonError::Stage {
+                    stage: "policy",
+                    reason: format!("no planner for {other:?}"),
+                });
+            }
+        };
+    let features = chosen.wants_features();
+    let condition = chosen.condition_box();
+    let geometry = fovea_perception::policy::PlanGeometry {
+        sensor_width: info.width,
+        sensor_height: info.height,
+        roi_width: streams.roi_width,
+        roi_height: streams.roi_height,
+        track_to_sensor: info.width as f32 / streams.ffov_width as f32,
     };
-    let features = matches!(config.policy.kind, PolicyKind::Learned(_));
+    let max_targets = info.max_schedule_len.min(fovea_shm::MAX_PLAN_ENTRIES);
+    let horizon = config.policy.horizon.min(max_targets as u32).max(1);
+    if horizon < config.policy.horizon {
+        tracing::warn!(
+            configured = config.policy.horizon,
+            used = horizon,
+            "the sensor takes shorter plans than policy.horizon"
+        );
+    }
+    let planner = fovea_perception::Planner::new(
+        chosen,
+        config.tracker,
+        geometry,
+        fovea_perception::Cadence { horizon, replan_interval: config.policy.replan_interval },
+    );
 
     let shared = Arc::new(Shared::new());
     let sequence_base = capture::sequence_base(shared.run_id, streams.roi_period);
@@ -500,19 +525,9 @@ pub fn run_with(
         camera_id: config.camera_id,
         shm: shm_config.clone(),
         max_subscribers: config.max_subscribers,
-        config: config.policy.clone(),
-        geometry: fovea_perception::policy::PlanGeometry {
-            sensor_width: info.width,
-            sensor_height: info.height,
-            roi_width: streams.roi_width,
-            roi_height: streams.roi_height,
-            track_to_sensor: info.width as f32 / streams.ffov_width as f32,
-        },
-        max_targets: info.max_schedule_len.min(fovea_shm::MAX_PLAN_ENTRIES),
         plan: config.streams.mode.plans(),
-        policy: planner,
+        planner,
         detections: detector.is_some().then_some(det_rx),
-        tracker: config.tracker,
         oracle,
         plans: plan_tx,
         shared: Arc::clone(&shared),
@@ -563,6 +578,7 @@ pub fn run_with(
                 detector,
                 results: det_tx,
                 features,
+                condition,
                 shared: Arc::clone(&shared),
                 shutdown: shutdown.clone(),
             };

@@ -13,12 +13,9 @@ use std::time::Duration;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use fovea_drivers::clock::monotonic_ns;
 use fovea_drivers::{PixelRect, RoiSchedule, RoiTarget};
-use fovea_perception::learned::{LearnedPolicy, RoiEncoder, crop_resized, objects_in_window};
-use fovea_perception::policy::{
-    FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
-    Policy, SaccadePolicy, Salience, SalientPolicy, ScriptedPolicy,
-};
-use fovea_perception::{BBox, Detection, Tracker, TrackerConfig};
+use fovea_perception::learned::crop_resized;
+use fovea_perception::policy::{Oracle, Policy, PolicyChoice, Salience};
+use fovea_perception::{BBox, Detection, FrameInput, Planner, RoiInput, Tracker};
 use fovea_scene::{ObjectClass, Scene, SceneConfig};
 use fovea_shm::{CameraName, Qos, Shm, ShmConfig, ShmError, Topic, TracksMsg, WireRect, WireTrack};
 
@@ -37,35 +34,14 @@ pub struct DetectedFrame {
     pub detections: Vec<Detection>,
     /// RoIAlign features of each detection (learned policy only; empty otherwise).
     pub global: Vec<f32>,
+    /// RoIAlign features at the policy's condition box (learned policy with a condition
+    /// only; empty otherwise). The planner uses the first frame's.
+    pub condition: Vec<f32>,
 }
 
-/// What plans: a heuristic policy, or the learned one with its ROI encoder (which the stage
-/// feeds every frame).
-pub enum Planner {
-    /// Any [`Policy`] that needs nothing but the tracks.
-    Heuristic(Box<dyn Policy + Send>),
-    /// The learned policy.
-    Learned(Box<LearnedParts>),
-}
-
-/// The learned policy's networks.
-pub struct LearnedParts {
-    /// The Set Transformer policy (and its token builder).
-    pub policy: LearnedPolicy,
-    /// MobileNetV3-Small on object crops out of the ROI stream.
-    pub encoder: RoiEncoder,
-    /// The conditioning target's initial box (sensor pixels), set from the first frame's map.
-    pub condition: Option<BBox>,
-}
-
-impl Planner {
-    fn policy(&mut self) -> &mut dyn Policy {
-        match self {
-            Planner::Heuristic(p) => p.as_mut(),
-            Planner::Learned(l) => &mut l.policy,
-        }
-    }
-}
+/// The daemon's planner: the one planning loop of `fovea_perception` over the configured
+/// policy.
+pub type DaemonPlanner = Planner<Box<dyn Policy + Send>>;
 
 /// The ground truth of the mock scene, for the oracle policy.
 pub struct SceneOracle {
@@ -107,28 +83,31 @@ impl Oracle for SceneOracle {
     }
 }
 
-/// The configured heuristic policy (`None` for `learned`, whose networks [`LearnedParts`]
-/// holds).
+/// The configured heuristic policy, as the evaluation builds its methods
+/// ([`PolicyChoice`]); `None` for `learned`, whose networks the caller loads.
 pub fn make_policy(cfg: &PolicyConfig, fps: f64) -> Option<Box<dyn Policy + Send>> {
-    Some(match &cfg.kind {
-        PolicyKind::Fixed { centre } => Box::new(FixedPolicy { centre: *centre }),
+    let choice = match &cfg.kind {
+        PolicyKind::Fixed { centre } => PolicyChoice::Fixed { centre: *centre },
         PolicyKind::Scripted { path, period_s } => {
-            Box::new(ScriptedPolicy { path: path.clone(), period_s: *period_s, fps })
+            PolicyChoice::Scripted { path: path.clone(), period_s: *period_s, fps }
         }
-        PolicyKind::Largest => Box::new(SalientPolicy::new(Salience::Largest)),
-        PolicyKind::Confident => Box::new(SalientPolicy::new(Salience::Confident)),
+        PolicyKind::Largest => PolicyChoice::Salient(Salience::Largest),
+        PolicyKind::Confident => PolicyChoice::Salient(Salience::Confident),
         PolicyKind::Saccade { classes, dwell } => {
-            Box::new(SaccadePolicy::new(classes.clone(), *dwell))
+            PolicyChoice::Saccade { classes: classes.clone(), dwell: *dwell }
         }
-        PolicyKind::Follow { initial } => Box::new(FollowPolicy::new(BBox::from_xywh(
-            initial[0] as f32,
-            initial[1] as f32,
-            initial[2] as f32,
-            initial[3] as f32,
-        ))),
-        PolicyKind::Oracle { .. } => Box::new(OraclePolicy),
+        PolicyKind::Follow { initial } => PolicyChoice::Follow {
+            initial: BBox::from_xywh(
+                initial[0] as f32,
+                initial[1] as f32,
+                initial[2] as f32,
+                initial[3] as f32,
+            ),
+        },
+        PolicyKind::Oracle { .. } => PolicyChoice::Oracle,
         PolicyKind::Learned(_) => return None,
-    })
+    };
+    Some(choice.build())
 }
 
 /// Everything the policy thread needs.
@@ -141,20 +120,13 @@ pub struct PolicyStage {
     pub shm: ShmConfig,
     /// Subscribers per service.
     pub max_subscribers: usize,
-    /// Horizon settings.
-    pub config: PolicyConfig,
-    /// Geometry (`track_to_sensor` converts detector pixels to sensor pixels).
-    pub geometry: PlanGeometry,
-    /// Most targets the sensor takes per plan.
-    pub max_targets: usize,
     /// Whether there is an ROI to plan (not in the spatial baseline).
     pub plan: bool,
-    /// The policy.
-    pub policy: Planner,
+    /// The planning loop over the configured policy (its horizon already fitted to the
+    /// sensor's longest plan).
+    pub planner: DaemonPlanner,
     /// Detections from the inference thread (`None`: no detector; follow the FFoV stream).
     pub detections: Option<Receiver<DetectedFrame>>,
-    /// Tracker settings.
-    pub tracker: TrackerConfig,
     /// Ground truth for the oracle policy.
     pub oracle: Option<SceneOracle>,
     /// Plans to the capture thread.
@@ -197,32 +169,20 @@ impl PolicyStage {
         } else {
             None
         };
-        let horizon = self.config.horizon.min(self.max_targets as u32).max(1);
-        if horizon < self.config.horizon {
-            tracing::warn!(
-                configured = self.config.horizon,
-                used = horizon,
-                "the sensor takes shorter plans than policy.horizon"
-            );
-        }
-        // The learned policy reads crops of tracked objects out of the ROI stream.
-        let roi = match self.policy {
-            Planner::Learned(_) => {
-                let Some(s) = when_ready(Topic::Roi)? else { return Ok(()) };
-                Some(s)
-            }
-            Planner::Heuristic(_) => None,
+        // A policy that reads crops of tracked objects (the learned one) reads them out of
+        // the ROI stream.
+        let roi = if self.planner.policy().wants_roi() && self.detections.is_some() {
+            let Some(s) = when_ready(Topic::Roi)? else { return Ok(()) };
+            Some(s)
+        } else {
+            None
         };
         let mut crop_errors = 0u64;
-        let mut conditioned = false;
-        let mut tracker = Tracker::new(self.tracker);
-        let mut planned: Vec<PlannedWindow> = Vec::with_capacity(horizon as usize);
-        let mut next_plan_at: Option<u64> = None;
         let mut plan_id = 0u64;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Policy, monotonic_ns());
             plan_pub.update_connections()?;
-            let seq = match (&self.detections, &ffov) {
+            match (&self.detections, &ffov) {
                 (Some(rx), _) => {
                     let first = match rx.recv_timeout(Duration::from_millis(100)) {
                         Ok(f) => f,
@@ -231,27 +191,20 @@ impl PolicyStage {
                     };
                     let mut last = first.sequence;
                     for f in std::iter::once(first).chain(rx.try_iter()) {
-                        tracker.update(f.sequence, &f.detections);
-                        if let Planner::Learned(l) = &mut self.policy {
-                            if !conditioned {
-                                conditioned = true;
-                                condition_from(l, &f, &self.geometry);
-                            }
-                            l.policy.builder_mut().observe_detections(
-                                f.sequence,
-                                tracker.tracks(),
-                                &f.detections,
-                                &f.global,
-                            );
-                        }
+                        self.planner.observe(&FrameInput {
+                            sequence: f.sequence,
+                            detections: &f.detections,
+                            features: &f.global,
+                            condition: (!f.condition.is_empty()).then_some(&f.condition[..]),
+                        });
                         if let Some(o) = self.oracle.as_mut() {
                             o.offset = f.sequence as i64 - f.driver_sequence as i64;
                         }
                         last = f.sequence;
                     }
-                    if let (Planner::Learned(l), Some(sub)) = (&mut self.policy, &roi)
+                    if let Some(sub) = &roi
                         && let Some((frame, _)) = sub.latest(Duration::ZERO)?
-                        && let Err(e) = observe_roi(l, &frame, &tracker, last, &self.geometry)
+                        && let Err(e) = observe_roi(&mut self.planner, &frame)
                     {
                         crop_errors += 1;
                         if crop_errors == 1 || crop_errors.is_power_of_two() {
@@ -259,15 +212,9 @@ impl PolicyStage {
                         }
                     }
                     if let Some(p) = &tracks_pub {
-                        publish_tracks(
-                            p,
-                            &tracker,
-                            last,
-                            self.camera_id,
-                            self.geometry.track_to_sensor,
-                        )?;
+                        let to_sensor = self.planner.geometry().track_to_sensor;
+                        publish_tracks(p, self.planner.tracker(), last, self.camera_id, to_sensor)?;
                     }
-                    last
                 }
                 (None, Some(sub)) => {
                     let Some((frame, _)) = sub.latest(Duration::from_millis(100))? else {
@@ -277,31 +224,22 @@ impl PolicyStage {
                     if let Some(o) = self.oracle.as_mut() {
                         o.offset = h.sequence as i64 - h.driver_sequence as i64;
                     }
-                    h.sequence
+                    // No detector: the frame only moves the clock (and the tracker, empty).
+                    self.planner.observe(&FrameInput {
+                        sequence: h.sequence,
+                        detections: &[],
+                        features: &[],
+                        condition: None,
+                    });
                 }
                 (None, None) => break,
-            };
-            if !self.plan || next_plan_at.is_some_and(|n| seq < n) {
+            }
+            if !self.plan {
                 continue;
             }
-            next_plan_at = Some(seq + u64::from(self.config.replan_interval));
-            let ctx = PlanContext {
-                source_sequence: seq,
-                horizon,
-                geometry: self.geometry,
-                tracks: tracker.tracks(),
-                oracle: self.oracle.as_ref().map(|o| o as &dyn Oracle),
-            };
-            self.policy.policy().plan(&ctx, &mut planned);
-            if let Planner::Learned(l) = &self.policy
-                && let Some(e) = l.policy.last_error()
-            {
-                tracing::warn!(error = %e, "learned policy failed; the plan holds the centre");
-            }
-            if planned.is_empty() {
-                continue;
-            }
-            plan_id += 1;
+            let oracle = self.oracle.as_ref().map(|o| o as &dyn Oracle);
+            let Some(seq) = self.planner.last_sequence() else { continue };
+            let Some(planned) = self.planner.plan(oracle) else { continue };
             let targets = planned
                 .iter()
                 .map(|p| RoiTarget {
@@ -309,7 +247,9 @@ impl PolicyStage {
                     rect: PixelRect::new(p.window.x, p.window.y, p.window.width, p.window.height),
                 })
                 .collect();
-            match self.plans.try_send(RoiSchedule { plan_id, source_sequence: seq, targets }) {
+            plan_id += 1;
+            let schedule = RoiSchedule { plan_id, source_sequence: seq, targets };
+            match self.plans.try_send(schedule) {
                 Ok(()) => {}
                 Err(TrySendError::Full(_)) => {
                     tracing::warn!(plan_id, "capture thread is behind; plan dropped");
@@ -317,7 +257,11 @@ impl PolicyStage {
                 }
                 Err(TrySendError::Disconnected(_)) => break,
             }
-            let code = self.policy.policy().code();
+            if let Some(e) = self.planner.policy().last_failure() {
+                tracing::warn!(error = %e, "policy failed; the plan holds the centre");
+            }
+            let planned = self.planner.last_plan();
+            let code = self.planner.policy().code();
             let camera_id = self.camera_id;
             plan_pub.publish_with(|p| {
                 p.plan_id = plan_id;
@@ -326,7 +270,7 @@ impl PolicyStage {
                 p.camera_id = camera_id;
                 p.policy = code;
                 p.count = planned.len().min(fovea_shm::MAX_PLAN_ENTRIES) as u32;
-                for (e, t) in p.entries.iter_mut().zip(&planned) {
+                for (e, t) in p.entries.iter_mut().zip(planned) {
                     e.target_sequence = t.sequence;
                     e.rect = WireRect {
                         x: t.window.x,
@@ -345,70 +289,30 @@ impl PolicyStage {
     }
 }
 
-/// Sets the learned policy's conditioning token from the first detected frame (its RoIAlign
-/// features at the configured initial box); without a box the policy is unconditioned.
-fn condition_from(l: &mut LearnedParts, f: &DetectedFrame, g: &PlanGeometry) {
-    let image =
-        (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
-    let Some(b) = l.condition else {
-        l.policy.builder_mut().set_condition(None, image);
-        return;
-    };
-    let s = 1.0 / g.track_to_sensor;
-    let fb = b.scaled(s, s);
-    // The box's features: the detection that overlaps it best (the inference thread computed
-    // RoIAlign for every detection); none overlapping: zeros, the box alone conditions.
-    let n = l.policy.shape().global_dim;
-    let best = f
-        .detections
-        .iter()
-        .enumerate()
-        .map(|(i, d)| (i, d.bbox.iou(&fb)))
-        .filter(|(_, iou)| *iou > 0.0)
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i);
-    let zeros = vec![0.0; n];
-    let features = match best {
-        Some(i) if f.global.len() >= (i + 1) * n => &f.global[i * n..(i + 1) * n],
-        _ => &zeros[..],
-    };
-    l.policy.builder_mut().set_condition(Some((features, fb)), image);
-}
-
-/// Feeds the ROI encoder's features of every track wholly inside `frame`'s ROI window (the
-/// tracks predicted from their latest update at `last` to the ROI frame's sequence).
-fn observe_roi(
-    l: &mut LearnedParts,
-    frame: &fovea_shm::Frame,
-    tracker: &Tracker,
-    last: u64,
-    g: &PlanGeometry,
-) -> Result<(), String> {
+/// Gives the planner the newest ROI frame: each track predicted wholly inside its window is
+/// cropped straight out of the sample into the policy's input.
+fn observe_roi(planner: &mut DaemonPlanner, frame: &fovea_shm::Frame) -> Result<usize, String> {
     let (h, pixels) = frame.parts();
     let r = h.roi;
-    if r.width == 0 || r.height == 0 || h.sequence < last {
-        return Ok(());
+    if r.width == 0 || r.height == 0 {
+        return Ok(0);
     }
     let Some(view) = frame_view(h, pixels) else {
-        return Ok(());
+        return Ok(0);
     };
-    let window =
-        fovea_perception::policy::Window { x: r.x, y: r.y, width: r.width, height: r.height };
-    let (sx, sy) = (h.width as f32 / r.width as f32, h.height as f32 / r.height as f32);
-    let ahead = u32::try_from(h.sequence - last).unwrap_or(u32::MAX);
-    let inside: Vec<(u64, BBox)> =
-        objects_in_window(tracker.tracks(), &window, g.track_to_sensor, ahead)
-            .map(|(t, b)| (t.id, b.scaled(sx, sy)))
-            .collect();
-    let size = l.encoder.size();
-    for (id, rect) in inside {
-        let features = l
-            .encoder
-            .run(|input| crop_resized(&view, &rect, size, input))
-            .map_err(|e| e.to_string())?;
-        l.policy.builder_mut().observe_roi(h.sequence, id, features);
-    }
-    Ok(())
+    let roi = RoiInput {
+        sequence: h.sequence,
+        window: fovea_perception::policy::Window {
+            x: r.x,
+            y: r.y,
+            width: r.width,
+            height: r.height,
+        },
+        scale: (h.width as f32 / r.width as f32, h.height as f32 / r.height as f32),
+    };
+    planner
+        .observe_roi(&roi, &mut |rect, size, input| crop_resized(&view, rect, size, input))
+        .map_err(|e| e.to_string())
 }
 
 fn publish_tracks(

@@ -9,19 +9,24 @@
 //! are drawn from `seed` and never coincide with the evaluation's scenes (those use small
 //! hand-picked seeds; these are 64-bit hashes).
 
-use std::collections::{BTreeMap, HashSet};
+use std::cell::RefCell;
+use std::collections::HashSet;
+use std::rc::Rc;
 
 use fovea_perception::detector::YoloDetector;
-use fovea_perception::learned::{RoiEncoder, TokenBatch, TokenBuilder, TokenShape, roi_align_len};
-use fovea_perception::policy::Window;
-use fovea_perception::{Tracker, TrackerConfig};
+use fovea_perception::learned::{
+    LearnedError, PolicyInputs, RoiEncoder, TokenBatch, TokenShape, roi_align_len,
+};
+use fovea_perception::planner::CropFn;
+use fovea_perception::policy::{PlanContext, PlanGeometry, PlannedWindow, Policy, Window};
+use fovea_perception::{BBox, Cadence, FrameInput, Planner, RoiInput, Track, TrackerConfig};
 use fovea_scene::{GroundTruth, ObjectClass, PixelRect, Scene, SceneConfig};
 
 use crate::learned::{
-    OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe, own_slot, patches_read,
-    targets,
+    OwnedFeatureMap, SaliencyFrame, condition_features, detection_features, own_slot, patches_read,
+    render_crop, targets,
 };
-use crate::sim::{Truth, bbox_of, foveated_geometry, frame_view, render};
+use crate::sim::{SensorLink, Truth, bbox_of, foveated_geometry, frame_view, render};
 use crate::source::Source;
 
 /// Which objective the data supervise.
@@ -146,7 +151,157 @@ pub struct SceneSamples {
     pub misnamed: usize,
 }
 
-/// Runs training scene `index` and returns its samples.
+/// The behaviour policy of the training data, driven by the [`Planner`] like any policy: it
+/// reads what the learned policy reads ([`PolicyInputs`]: the same token builder fed through
+/// the same hooks), builds the same tokens, and plans the teacher's or an exploring choice.
+struct Behaviour<'a> {
+    inputs: PolicyInputs,
+    spec: &'a PolicyDataSpec,
+    truth: &'a Truth,
+    start: u64,
+    target: Option<u32>,
+    read: Rc<RefCell<HashSet<u32>>>,
+    rng: Rng,
+    tokens: TokenBatch,
+    target_v: Vec<f32>,
+    mask_v: Vec<f32>,
+    samples: Vec<PolicySample>,
+    misnamed: usize,
+}
+
+/// One planning step's view of the tracks: the slots' track ids, each slot's windows for the
+/// horizon, the target's own slot, and the track the condition box names.
+struct Step {
+    ids: Vec<u64>,
+    windows: Vec<Vec<Window>>,
+    own: Option<usize>,
+    named: Option<u64>,
+}
+
+impl Behaviour<'_> {
+    /// Tokens and supervision targets at frame `seq` from `tracks`.
+    fn step(&mut self, seq: u64, tracks: &[Track], g: &PlanGeometry) -> Step {
+        let image =
+            (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
+        let n = (seq - self.start) as usize;
+        let builder = self.inputs.builder_mut();
+        let named = builder.follow_condition(tracks, image);
+        builder.build(seq, tracks, image, &mut self.tokens);
+        let slots: Vec<&Track> =
+            self.tokens.ids.iter().filter_map(|id| tracks.iter().find(|t| t.id == *id)).collect();
+        let windows: Vec<Vec<Window>> = slots
+            .iter()
+            .map(|t| {
+                (1..=self.spec.horizon)
+                    .map(|k| {
+                        let (cx, cy) = g.to_sensor(&t.predicted(k)).centre();
+                        g.window_at(cx, cy)
+                    })
+                    .collect()
+            })
+            .collect();
+        let boxes: Vec<_> = slots.iter().map(|t| g.to_sensor(&t.bbox())).collect();
+        let own = own_slot(self.truth, n, &boxes, self.target);
+        targets(
+            self.truth,
+            n,
+            &windows,
+            self.target,
+            own,
+            &self.read.borrow(),
+            self.spec.text_min_height_px,
+            self.spec.max_objects,
+            &mut self.target_v,
+            &mut self.mask_v,
+        );
+        Step { ids: slots.iter().map(|t| t.id).collect(), windows, own, named }
+    }
+
+    /// Keeps the sample of frame `seq`, unless it teaches nothing.
+    fn sample(&mut self, seq: u64, tracks: &[Track], g: &PlanGeometry) {
+        let step = self.step(seq, tracks, g);
+        if step.ids.is_empty() {
+            return;
+        }
+        // The condition box names another track than the target's own: no input says which
+        // object the target is, so the step teaches nothing learnable (for look-alike
+        // players, only to ignore the box). It is left out of the data; the behaviour policy
+        // still acts on it.
+        if step.own.is_some_and(|i| Some(step.ids[i]) != step.named) {
+            self.misnamed += 1;
+        } else if self.mask_v.iter().any(|m| *m > 0.0) {
+            self.samples.push(PolicySample {
+                tokens: self.tokens.clone(),
+                target: self.target_v.clone(),
+                target_mask: self.mask_v.clone(),
+            });
+        }
+    }
+}
+
+impl Policy for Behaviour<'_> {
+    fn name(&self) -> &'static str {
+        "behaviour"
+    }
+    fn code(&self) -> u32 {
+        0
+    }
+    fn start(&mut self, condition: Option<&[f32]>, geometry: &PlanGeometry) {
+        self.inputs.start(condition, geometry);
+    }
+    fn condition_box(&self) -> Option<BBox> {
+        self.inputs.condition_box()
+    }
+    fn wants_features(&self) -> bool {
+        true
+    }
+    fn observe(&mut self, sequence: u64, tracks: &[Track], frame: &FrameInput<'_>) {
+        self.inputs.observe(sequence, tracks, frame);
+    }
+    fn wants_roi(&self) -> bool {
+        self.inputs.wants_roi()
+    }
+    fn observe_roi(
+        &mut self,
+        sequence: u64,
+        id: u64,
+        rect: &BBox,
+        crop: &mut CropFn<'_>,
+    ) -> Result<(), LearnedError> {
+        self.inputs.observe_roi(sequence, id, rect, crop)
+    }
+    /// With probability `explore` one live track chosen at random for the whole horizon,
+    /// otherwise the supervision targets themselves (the teacher).
+    fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
+        out.clear();
+        let step = self.step(ctx.source_sequence, ctx.tracks, &ctx.geometry);
+        if step.ids.is_empty() {
+            return;
+        }
+        let explore = self.rng.next() < self.spec.explore;
+        let random = self.rng.below(step.ids.len());
+        let n = self.spec.max_objects;
+        let mut previous = random;
+        for k in 0..self.spec.horizon as usize {
+            let slot = if explore {
+                random
+            } else {
+                let row = &self.target_v[k * n..k * n + step.ids.len()];
+                row.iter().position(|v| *v > 0.0).unwrap_or(previous)
+            };
+            previous = slot;
+            out.push(PlannedWindow {
+                sequence: ctx.source_sequence + 1 + k as u64,
+                window: step.windows[slot][k],
+                object_id: step.ids[slot],
+                score: 1.0,
+            });
+        }
+    }
+}
+
+/// Runs training scene `index` and returns its samples, and the encoder (which the scene's
+/// behaviour policy held).
 ///
 /// # Errors
 /// A message when the scene cannot be built or a network fails.
@@ -154,8 +309,8 @@ pub fn scene_samples(
     spec: &PolicyDataSpec,
     index: u64,
     detector: &mut YoloDetector,
-    encoder: &mut RoiEncoder,
-) -> Result<SceneSamples, String> {
+    encoder: RoiEncoder,
+) -> Result<(SceneSamples, RoiEncoder), String> {
     let (cfg, start, budget) = scene_of(spec, index);
     let (sw, sh) = (spec.sensor[0], spec.sensor[1]);
     let scene = Source::Scene(Scene::new(cfg).map_err(|e| format!("scene {index}: {e}"))?);
@@ -166,7 +321,7 @@ pub fn scene_samples(
     let target = match spec.task {
         PolicyTask::Tracking => match pick_target(&truth.frames[0], sw, sh, &mut rng) {
             Some(id) => Some(id),
-            None => return Ok(SceneSamples::default()),
+            None => return Ok((SceneSamples::default(), encoder)),
         },
         PolicyTask::Text => None,
     };
@@ -195,111 +350,57 @@ pub fn scene_samples(
         roi_dim: encoder.dim(),
         global_dim: roi_align_len(channels),
     };
-    let mut builder = TokenBuilder::new(shape);
-    condition(&mut builder, &first_map, target.and_then(|id| truth.find(0, id)), &g);
-    let mut tracker =
-        Tracker::new(TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() });
-    let image = (fw as f32, fh as f32);
-    let mut planned: BTreeMap<u64, Window> = BTreeMap::new();
-    let mut current = g.centre();
-    let mut read: HashSet<u32> = HashSet::new();
+    let mut inputs = PolicyInputs::new(shape).with_encoder(encoder);
+    let initial = target.and_then(|id| truth.find(0, id));
+    inputs.set_condition_box(initial);
+    let condition = condition_features(&first_map, initial, &g);
+    let read: Rc<RefCell<HashSet<u32>>> = Rc::new(RefCell::new(HashSet::new()));
+    let behaviour = Behaviour {
+        inputs,
+        spec,
+        truth: &truth,
+        start,
+        target,
+        read: Rc::clone(&read),
+        rng,
+        tokens: TokenBatch::default(),
+        target_v: Vec::new(),
+        mask_v: Vec::new(),
+        samples: Vec::new(),
+        misnamed: 0,
+    };
+    let mut planner = Planner::new(
+        behaviour,
+        TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() },
+        g,
+        Cadence { horizon: spec.horizon, replan_interval: spec.replan_interval },
+    );
+    let mut link = SensorLink::new(&g, spec.control_delay, usize::MAX);
     let mut roi_buf = Vec::new();
-    let mut samples = Vec::new();
-    let mut misnamed_steps = 0;
-    let mut tokens = TokenBatch::default();
-    let (mut target_v, mut mask_v) = (Vec::new(), Vec::new());
     for (n, frame) in saliency.iter().enumerate() {
         let seq = start + n as u64;
-        if let Some(w) = planned.remove(&seq) {
-            current = w;
+        let current = link.read(seq);
+        read.borrow_mut().extend(patches_read(&truth, n, &current, spec.text_min_height_px));
+        planner.observe(&FrameInput {
+            sequence: seq,
+            detections: &frame.detections,
+            features: &frame.global,
+            condition: if n == 0 { condition.as_deref() } else { None },
+        });
+        let roi = RoiInput { sequence: seq, window: current, scale: (1.0, 1.0) };
+        let mut crop = |rect: &BBox, size: usize, input: &mut [f32]| {
+            render_crop(&scene, seq, &current, rect, size, input, &mut roi_buf);
+        };
+        planner.observe_roi(&roi, &mut crop).map_err(|e| format!("ROI encoder: {e}"))?;
+        if n % spec.sample_every as usize == 0 {
+            let (b, tracks) = planner.parts_mut();
+            b.sample(seq, tracks, &g);
         }
-        planned.retain(|s, _| *s > seq);
-        read.extend(patches_read(&truth, n, &current, spec.text_min_height_px));
-        tracker.update(seq, &frame.detections);
-        observe(
-            &mut builder,
-            encoder,
-            &scene,
-            seq,
-            tracker.tracks(),
-            frame,
-            &current,
-            &g,
-            &mut roi_buf,
-        )
-        .map_err(|e| format!("ROI encoder: {e}"))?;
-        let replan = n % spec.replan_interval as usize == 0;
-        let sample = n % spec.sample_every as usize == 0;
-        if !replan && !sample {
-            continue;
-        }
-        let named = builder.follow_condition(tracker.tracks(), image);
-        builder.build(seq, tracker.tracks(), image, &mut tokens);
-        let slots: Vec<_> = tokens
-            .ids
-            .iter()
-            .filter_map(|id| tracker.tracks().iter().find(|t| t.id == *id))
-            .collect();
-        let windows: Vec<Vec<Window>> = slots
-            .iter()
-            .map(|t| {
-                (1..=spec.horizon)
-                    .map(|k| {
-                        let (cx, cy) = g.to_sensor(&t.predicted(k)).centre();
-                        g.window_at(cx, cy)
-                    })
-                    .collect()
-            })
-            .collect();
-        let boxes: Vec<_> = slots.iter().map(|t| g.to_sensor(&t.bbox())).collect();
-        let own = own_slot(&truth, n, &boxes, target);
-        targets(
-            &truth,
-            n,
-            &windows,
-            target,
-            own,
-            &read,
-            spec.text_min_height_px,
-            spec.max_objects,
-            &mut target_v,
-            &mut mask_v,
-        );
-        // The condition box names another track than the target's own: no input says which
-        // object the target is, so the step teaches nothing learnable (for look-alike
-        // players, only to ignore the box). It is left out of the data; the behaviour policy
-        // still acts on it.
-        if sample && !slots.is_empty() {
-            if own.is_some_and(|i| Some(slots[i].id) != named) {
-                misnamed_steps += 1;
-            } else if mask_v.iter().any(|m| *m > 0.0) {
-                samples.push(PolicySample {
-                    tokens: tokens.clone(),
-                    target: target_v.clone(),
-                    target_mask: mask_v.clone(),
-                });
-            }
-        }
-        if replan && !slots.is_empty() {
-            let explore = rng.next() < spec.explore;
-            let random = rng.below(slots.len());
-            let first = seq + u64::from(spec.control_delay);
-            planned.retain(|s, _| *s < first);
-            let mut previous = random;
-            for k in 0..spec.horizon as usize {
-                let slot = if explore {
-                    random
-                } else {
-                    let row = &target_v[k * spec.max_objects..k * spec.max_objects + slots.len()];
-                    row.iter().position(|v| *v > 0.0).unwrap_or(previous)
-                };
-                previous = slot;
-                let s = seq + 1 + k as u64;
-                if s >= first {
-                    planned.insert(s, windows[slot][k]);
-                }
-            }
+        if let Some(plan) = planner.plan(None) {
+            link.send(seq, plan).map_err(|e| format!("plan of frame {seq}: {e}"))?;
         }
     }
-    Ok(SceneSamples { samples, misnamed: misnamed_steps })
+    let b = planner.into_policy();
+    let encoder = b.inputs.into_encoder().ok_or("the encoder went missing")?;
+    Ok((SceneSamples { samples: b.samples, misnamed: b.misnamed }, encoder))
 }

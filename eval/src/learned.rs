@@ -1,9 +1,10 @@
-//! The learned policy inside the lock-step simulation: per-frame observations (RoIAlign
-//! features of the detections, ROI-encoder features of the objects in the acquired ROI), the
-//! conditioning token, and the supervision targets of the policy's training data.
+//! The learned policy inside the lock-step simulation: what the [`Planner`](fovea_perception::Planner) is fed that the
+//! daemon gets from shared memory (RoIAlign features of the detections, crops of the acquired
+//! ROI), and the supervision targets of the policy's training data.
 //!
-//! The daemon's policy thread feeds the same [`TokenBuilder`] with the same functions
-//! ([`roi_align`], [`objects_in_window`], and
+//! The daemon's policy thread and this simulation drive the same
+//! [`Planner`](fovea_perception::Planner), which feeds the policy's token builder through
+//! the same functions ([`roi_align`], `objects_in_window`, and
 //! [`crop_resized`](fovea_perception::learned::crop_resized), here as [`crop_resized_part`],
 //! which gives the same values from only the pixels a crop reads), so tokens built here and
 //! there mean the same thing.
@@ -12,22 +13,19 @@ use std::collections::HashSet;
 
 use fovea_perception::detector::{FeatureMap, FrameFormat, FrameView, Letterbox};
 use fovea_perception::learned::{
-    LearnedPolicy, RoiEncoder, TokenBuilder, crop_footprint, crop_resized_part, objects_in_window,
-    roi_align, roi_align_len,
+    LearnedPolicy, crop_footprint, crop_resized_part, roi_align, roi_align_len,
 };
 use fovea_perception::policy::{PlanGeometry, Window};
-use fovea_perception::{BBox, Detection, Track};
+use fovea_perception::{BBox, Detection};
 use fovea_scene::{ObjectClass, PixelRect};
 
 use crate::sim::{Truth, bbox_of, render};
 use crate::source::Source;
 
-/// The learned policy's networks for an evaluation: the ROI encoder and one policy per task
-/// family (tracking is conditioned on the target; text is not).
+/// The learned policy's networks for an evaluation: one policy per task family (tracking is
+/// conditioned on the target; text is not), each with its ROI encoder.
 #[derive(Debug)]
 pub struct LearnedModels {
-    /// MobileNetV3-Small on object crops.
-    pub encoder: RoiEncoder,
     /// Policy for the tracking tasks.
     pub tracking: LearnedPolicy,
     /// Policy for reading text.
@@ -99,74 +97,48 @@ pub fn detection_features(map: &FeatureMap<'_>, detections: &[Detection], out: &
     }
 }
 
-/// The conditioning token of a tracking task: RoIAlign on the first frame's map at the
-/// target's initial box, and that box (FFoV pixels).
-pub fn condition(
-    builder: &mut TokenBuilder,
+/// RoIAlign at the conditioning box `initial` (sensor pixels) on the first frame's map, as the
+/// daemon's inference thread computes it for the planner's first frame; `None` without a box.
+pub fn condition_features(
     first_map: &OwnedFeatureMap,
-    initial_sensor_box: Option<BBox>,
+    initial: Option<BBox>,
     g: &PlanGeometry,
-) {
-    let image =
-        (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
-    match (initial_sensor_box, first_map.view()) {
-        (Some(b), Some(map)) => {
-            let s = 1.0 / g.track_to_sensor;
-            let fb = b.scaled(s, s);
-            let mut v = vec![0.0; roi_align_len(map.channels)];
-            roi_align(&map, &fb, &mut v);
-            builder.set_condition(Some((&v, fb)), image);
-        }
-        _ => builder.set_condition(None, image),
-    }
+) -> Option<Vec<f32>> {
+    let (b, map) = (initial?, first_map.view()?);
+    let s = 1.0 / g.track_to_sensor;
+    let mut v = vec![0.0; roi_align_len(map.channels)];
+    roi_align(&map, &b.scaled(s, s), &mut v);
+    Some(v)
 }
 
-/// Feeds one frame to `builder`: the detections' global features (the tracker was just
-/// updated with them at `seq`) and the ROI encoder's features of every track wholly inside
-/// `window`, cropped from the full-resolution ROI rendered into `roi_buf`.
-///
-/// # Errors
-/// The encoder's error, when tract fails.
-#[allow(clippy::too_many_arguments)]
-pub fn observe(
-    builder: &mut TokenBuilder,
-    encoder: &mut RoiEncoder,
+/// Fills a crop input of the ROI encoder (`size`², `rect` in the pixels of the full-resolution
+/// ROI `window` of frame `seq`) from the scene. Only the pixels the crop reads are rendered
+/// into `buf`: the renderer gives a full-resolution window's pixels whatever window they are
+/// rendered in, so the input is the same bit for bit as a crop of the whole ROI
+/// ([`crop_resized`](fovea_perception::learned::crop_resized), what the daemon runs on its
+/// sample), at a fraction of the cost.
+pub fn render_crop(
     scene: &Source<'_>,
     seq: u64,
-    tracks: &[Track],
-    frame: &SaliencyFrame,
     window: &Window,
-    g: &PlanGeometry,
-    roi_buf: &mut Vec<u8>,
-) -> Result<(), fovea_perception::learned::LearnedError> {
-    builder.observe_detections(seq, tracks, &frame.detections, &frame.global);
-    let inside: Vec<(u64, BBox)> =
-        objects_in_window(tracks, window, g.track_to_sensor, 0).map(|(t, b)| (t.id, b)).collect();
-    if inside.is_empty() {
-        return Ok(());
-    }
-    // Only the pixels each crop reads are rendered (the renderer gives a full-resolution
-    // window's pixels whatever window they are rendered in, so the crops are the same bit
-    // for bit as crops of the whole ROI, at a fraction of the cost).
-    let size = encoder.size();
+    rect: &BBox,
+    size: usize,
+    input: &mut [f32],
+    buf: &mut Vec<u8>,
+) {
     let full = (window.width as usize, window.height as usize);
-    for (id, rect) in inside {
-        let (x0, y0, x1, y1) = crop_footprint(&rect, size, full.0, full.1);
-        let (w, h) = ((x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32);
-        let part = PixelRect::new(window.x + x0 as u32, window.y + y0 as u32, w, h);
-        render(scene, seq, part, w, h, roi_buf);
-        let view = FrameView {
-            data: roi_buf,
-            width: w,
-            height: h,
-            stride: w as usize * 3,
-            format: FrameFormat::Rgb24,
-        };
-        let f =
-            encoder.run(|input| crop_resized_part(&view, (x0, y0), full, &rect, size, input))?;
-        builder.observe_roi(seq, id, f);
-    }
-    Ok(())
+    let (x0, y0, x1, y1) = crop_footprint(rect, size, full.0, full.1);
+    let (w, h) = ((x1 - x0 + 1) as u32, (y1 - y0 + 1) as u32);
+    let part = PixelRect::new(window.x + x0 as u32, window.y + y0 as u32, w, h);
+    render(scene, seq, part, w, h, buf);
+    let view = FrameView {
+        data: buf,
+        width: w,
+        height: h,
+        stride: w as usize * 3,
+        format: FrameFormat::Rgb24,
+    };
+    crop_resized_part(&view, (x0, y0), full, rect, size, input);
 }
 
 /// Share of `target` (sensor pixels) covered by `window`.

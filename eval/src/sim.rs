@@ -13,22 +13,23 @@
 //! beyond the acquisition and the policy it selects.
 
 use std::cell::{OnceCell, RefCell};
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::rc::Rc;
 
+use fovea_drivers::{PlanLimits, RoiSchedule, RoiScheduler, RoiTarget, validate_plan};
 use fovea_perception::detector::{FrameFormat, FrameView, YoloDetector};
 use fovea_perception::ocr::{TextReader, edit_distance, text_inside};
 use fovea_perception::policy::{
-    FixedPolicy, FollowPolicy, Oracle, OraclePolicy, PlanContext, PlanGeometry, PlannedWindow,
-    Policy, SaccadePolicy, Salience, SalientPolicy, Window,
+    Oracle, PlanContext, PlanGeometry, PlannedWindow, Policy, PolicyChoice, Salience, Window,
 };
 use fovea_perception::sot::{Acquired, CorrelationTracker, SotConfig};
-use fovea_perception::{BBox, Tracker, TrackerConfig};
+use fovea_perception::{BBox, Cadence, FrameInput, Planner, RoiInput, TrackerConfig};
 use fovea_scene::{GroundTruth, ImageMut, ObjectClass, PixelRect, SceneConfig};
 use serde::Serialize;
 
 use crate::learned::{
-    LearnedModels, OwnedFeatureMap, SaliencyFrame, condition, detection_features, observe,
+    LearnedModels, OwnedFeatureMap, SaliencyFrame, condition_features, detection_features,
+    render_crop,
 };
 use crate::source::Source;
 use crate::spec::{
@@ -566,7 +567,102 @@ struct LearnedRun<'a> {
     first_map: &'a OwnedFeatureMap,
 }
 
-/// The ROI window of every frame for a foveated method: the saliency pipeline in lock-step.
+/// The policy of a foveated method (the learned one is built by the caller from its
+/// networks); the same [`PolicyChoice`] the daemon builds its configured policy from.
+fn heuristic_policy<'a>(
+    method: Method,
+    task: Task,
+    initial: Option<BBox>,
+    g: &PlanGeometry,
+    truth: &Truth,
+    start: u64,
+    read: &Rc<RefCell<HashSet<u32>>>,
+) -> Box<dyn Policy + 'a> {
+    let choice = match method {
+        Method::Largest => PolicyChoice::Salient(Salience::Largest),
+        Method::Confident => PolicyChoice::Salient(Salience::Confident),
+        Method::Saccade => PolicyChoice::Saccade { classes: vec![TEXT], dwell: 2 },
+        Method::Follow => {
+            PolicyChoice::Follow { initial: initial.unwrap_or_else(|| g.centre().bbox()) }
+        }
+        Method::Oracle if task == Task::Text => {
+            return Box::new(TextOracle::new(truth, start, *g, Rc::clone(read)));
+        }
+        Method::Oracle => PolicyChoice::Oracle,
+        _ => PolicyChoice::Fixed { centre: (0.5, 0.5) },
+    };
+    choice.build()
+}
+
+/// Plans on their way to the sensor: a plan made from frame `s` reaches it `delay` frames
+/// later (the control delay), when the sensor is about to read frame `s + delay`, and the
+/// sensor's schedule ([`RoiScheduler`], the mock device's and the software sensor's) applies
+/// it there.
+pub(crate) struct SensorLink {
+    delay: u64,
+    in_flight: VecDeque<(u64, RoiSchedule)>,
+    schedule: RoiScheduler,
+    limits: PlanLimits,
+    next_id: u64,
+}
+
+impl SensorLink {
+    /// A sensor of geometry `g` whose default ROI is the centred window.
+    pub(crate) fn new(g: &PlanGeometry, control_delay: u32, max_targets: usize) -> Self {
+        let mut schedule = RoiScheduler::default();
+        schedule.reset(pixel_rect_of(&g.centre()));
+        Self {
+            delay: u64::from(control_delay),
+            in_flight: VecDeque::new(),
+            schedule,
+            limits: PlanLimits {
+                roi: (g.roi_width.min(g.sensor_width), g.roi_height.min(g.sensor_height)),
+                sensor: (g.sensor_width, g.sensor_height),
+                max_targets,
+            },
+            next_id: 0,
+        }
+    }
+
+    /// Sends a plan made from frame `source`.
+    ///
+    /// # Errors
+    /// The sensor would refuse it.
+    pub(crate) fn send(
+        &mut self,
+        source: u64,
+        plan: &[PlannedWindow],
+    ) -> Result<RoiSchedule, fovea_drivers::PlanError> {
+        let targets: Vec<RoiTarget> = plan
+            .iter()
+            .map(|p| RoiTarget { sequence: p.sequence, rect: pixel_rect_of(&p.window) })
+            .collect();
+        self.next_id += 1;
+        validate_plan(self.next_id, &targets, &self.limits)?;
+        let schedule = RoiSchedule { plan_id: self.next_id, source_sequence: source, targets };
+        self.in_flight.push_back((source + self.delay, schedule.clone()));
+        Ok(schedule)
+    }
+
+    /// The window the sensor reads in frame `seq` (plans that have arrived by then applied
+    /// first).
+    pub(crate) fn read(&mut self, seq: u64) -> Window {
+        while self.in_flight.front().is_some_and(|(at, _)| *at <= seq) {
+            if let Some((_, plan)) = self.in_flight.pop_front() {
+                self.schedule.apply_schedule(&plan, seq);
+            }
+        }
+        let r = self.schedule.take(seq).rect;
+        Window { x: r.x, y: r.y, width: r.width, height: r.height }
+    }
+}
+
+fn pixel_rect_of(w: &Window) -> PixelRect {
+    PixelRect::new(w.x, w.y, w.width, w.height)
+}
+
+/// The ROI window of every frame for a foveated method: the saliency pipeline in lock-step,
+/// through the planning loop the daemon runs ([`Planner`]) and the sensor's schedule.
 #[allow(clippy::too_many_arguments)]
 fn schedule(
     spec: &EvalSpec,
@@ -577,88 +673,64 @@ fn schedule(
     saliency: &[SaliencyFrame],
     truth: &Truth,
     start: u64,
-    mut learned: Option<LearnedRun<'_>>,
+    learned: Option<LearnedRun<'_>>,
 ) -> Vec<Window> {
     let n_frames = saliency.len();
-    let mut tracker =
-        Tracker::new(TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() });
     let initial = target.and_then(|(id, _)| truth.find(0, id));
     let read: Rc<RefCell<HashSet<u32>>> = Rc::new(RefCell::new(HashSet::new()));
-    let mut heuristic: Box<dyn Policy> = match method {
-        Method::Largest => Box::new(SalientPolicy::new(Salience::Largest)),
-        Method::Confident => Box::new(SalientPolicy::new(Salience::Confident)),
-        Method::Saccade => Box::new(SaccadePolicy::new(vec![TEXT], 2)),
-        Method::Follow => Box::new(FollowPolicy::new(initial.unwrap_or_else(|| g.centre().bbox()))),
-        Method::Oracle if task == Task::Text => {
-            Box::new(TextOracle::new(truth, start, *g, Rc::clone(&read)))
+    let (policy, errors, scene, first_map): (Box<dyn Policy + '_>, _, _, _) = match learned {
+        Some(run) => {
+            let m = run.models;
+            let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
+            p.set_condition_box(if task == Task::Text { None } else { initial });
+            (Box::new(p), Some(&mut m.errors), Some(run.scene), Some(run.first_map))
         }
-        Method::Oracle => Box::new(OraclePolicy),
-        _ => Box::new(FixedPolicy::default()),
+        None => (heuristic_policy(method, task, initial, g, truth, start, &read), None, None, None),
     };
-    if let Some(run) = learned.as_mut() {
-        let m = &mut *run.models;
-        let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
-        p.reset();
-        let cond = if task == Task::Text { None } else { initial };
-        condition(p.builder_mut(), run.first_map, cond, g);
-    }
-    let mut roi_buf = Vec::new();
+    let mut planner = Planner::new(
+        policy,
+        TrackerConfig { history: spec.history as usize, ..TrackerConfig::default() },
+        *g,
+        Cadence { horizon: spec.horizon, replan_interval: spec.replan_interval },
+    );
+    let mut errors = errors;
+    let mut note = |e: String| {
+        if let Some(errors) = errors.as_deref_mut() {
+            errors.push(e);
+        }
+    };
+    let condition =
+        first_map.and_then(|m| condition_features(m, planner.policy().condition_box(), g));
     let oracle = target.map(|(id, _)| TargetOracle { truth, start, id });
-    let mut planned: BTreeMap<u64, Window> = BTreeMap::new();
-    let mut out: Vec<PlannedWindow> = Vec::new();
-    let mut current = g.centre();
+    let mut link = SensorLink::new(g, spec.control_delay, usize::MAX);
+    let mut roi_buf = Vec::new();
     let mut windows = Vec::with_capacity(n_frames);
     for (n, frame) in saliency.iter().enumerate() {
         let seq = start + n as u64;
-        // The window of this frame was decided by plans made before it.
-        if let Some(w) = planned.remove(&seq) {
-            current = w;
-        }
-        planned.retain(|s, _| *s > seq);
+        // The window of this frame was decided by plans that reached the sensor before it.
+        let current = link.read(seq);
         windows.push(current);
-        tracker.update(seq, &frame.detections);
-        if let Some(run) = learned.as_mut() {
-            let m = &mut *run.models;
-            let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
-            if let Err(e) = observe(
-                p.builder_mut(),
-                &mut m.encoder,
-                run.scene,
-                seq,
-                tracker.tracks(),
-                frame,
-                &current,
-                g,
-                &mut roi_buf,
-            ) {
-                m.errors.push(format!("ROI encoder at frame {seq}: {e}"));
+        planner.observe(&FrameInput {
+            sequence: seq,
+            detections: &frame.detections,
+            features: &frame.global,
+            condition: if n == 0 { condition.as_deref() } else { None },
+        });
+        if let Some(scene) = scene {
+            let roi = RoiInput { sequence: seq, window: current, scale: (1.0, 1.0) };
+            let mut crop = |rect: &BBox, size: usize, input: &mut [f32]| {
+                render_crop(scene, seq, &current, rect, size, input, &mut roi_buf);
+            };
+            if let Err(e) = planner.observe_roi(&roi, &mut crop) {
+                note(format!("ROI encoder at frame {seq}: {e}"));
             }
         }
-        if n % spec.replan_interval as usize == 0 {
-            let ctx = PlanContext {
-                source_sequence: seq,
-                horizon: spec.horizon,
-                geometry: *g,
-                tracks: tracker.tracks(),
-                oracle: oracle.as_ref().map(|o| o as &dyn Oracle),
-            };
-            match learned.as_mut() {
-                Some(run) => {
-                    let m = &mut *run.models;
-                    let p = if task == Task::Text { &mut m.text } else { &mut m.tracking };
-                    p.plan(&ctx, &mut out);
-                    if let Some(e) = p.last_error() {
-                        m.errors.push(format!("policy at frame {seq}: {e}"));
-                    }
-                }
-                None => heuristic.plan(&ctx, &mut out),
+        if let Some(plan) = planner.plan(oracle.as_ref().map(|o| o as &dyn Oracle)) {
+            if let Err(e) = link.send(seq, plan) {
+                note(format!("plan of frame {seq} refused: {e}"));
             }
-            // Receding horizon: the new plan replaces everything from the first frame it can
-            // still command (control delay) on.
-            let first = seq + u64::from(spec.control_delay);
-            planned.retain(|s, _| *s < first);
-            for p in out.iter().filter(|p| p.sequence >= first) {
-                planned.insert(p.sequence, p.window);
+            if let Some(e) = planner.policy().last_failure() {
+                note(format!("policy at frame {seq}: {e}"));
             }
         }
         if method == Method::Oracle && task == Task::Text {

@@ -14,6 +14,8 @@
 //! - [`mot`]: MOTChallenge text files.
 //! - [`ocr`]: the downstream text reader (PP-OCRv4 detection and recognition via tract).
 //! - [`policy`]: the heuristic scanpath policies and the plan geometry.
+//! - [`planner`]: the planning loop (tracker, policy, replanning cadence) that the daemon, the
+//!   evaluation and the training data all drive.
 //! - [`sot`]: the downstream single-object tracker (a kernelized correlation filter) that
 //!   follows a target through whatever pixels a method acquired.
 //! - [`learned`]: the learned policy (object tokens, ROI encoder, Set Transformer).
@@ -26,10 +28,12 @@ pub mod kalman;
 pub mod learned;
 pub mod mot;
 pub mod ocr;
+pub mod planner;
 pub mod policy;
 pub mod sot;
 pub mod tracker;
 
 pub use detection::{Detection, NmsMode, nms};
 pub use geometry::BBox;
+pub use planner::{Cadence, FrameInput, Planner, RoiInput};
 pub use tracker::{HistoryEntry, Track, Tracker, TrackerConfig};

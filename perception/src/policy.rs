@@ -122,6 +122,167 @@ pub trait Policy {
     /// Fills `out` with one window for each of the `ctx.horizon` frames after
     /// `ctx.source_sequence`.
     fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>);
+
+    /// A new stream begins (the [`Planner`](crate::planner::Planner)'s first frame):
+    /// `condition` holds the RoIAlign features at [`condition_box`](Self::condition_box) in
+    /// that frame, when the caller could compute them.
+    fn start(&mut self, condition: Option<&[f32]>, geometry: &PlanGeometry) {
+        let _ = (condition, geometry);
+    }
+
+    /// Where (sensor pixels) the caller should compute RoIAlign features of the first frame
+    /// for [`start`](Self::start): the conditioning target's initial box, if any.
+    fn condition_box(&self) -> Option<BBox> {
+        None
+    }
+
+    /// Whether the policy reads the detections' RoIAlign features
+    /// ([`FrameInput::features`](crate::planner::FrameInput)).
+    fn wants_features(&self) -> bool {
+        false
+    }
+
+    /// One frame, after the tracker was updated with its detections.
+    fn observe(&mut self, sequence: u64, tracks: &[Track], frame: &crate::planner::FrameInput<'_>) {
+        let _ = (sequence, tracks, frame);
+    }
+
+    /// Whether the policy reads crops of the objects inside the ROI.
+    fn wants_roi(&self) -> bool {
+        false
+    }
+
+    /// Track `id` lies wholly inside the ROI of frame `sequence` at `rect` (ROI image pixels):
+    /// read its crop through `crop`.
+    ///
+    /// # Errors
+    /// The policy's encoder failed.
+    fn observe_roi(
+        &mut self,
+        sequence: u64,
+        id: u64,
+        rect: &BBox,
+        crop: &mut crate::planner::CropFn<'_>,
+    ) -> Result<(), crate::learned::LearnedError> {
+        let _ = (sequence, id, rect, crop);
+        Ok(())
+    }
+
+    /// Why the last plan fell back (the learned policy holds the centre when its network
+    /// fails), if it did.
+    fn last_failure(&self) -> Option<String> {
+        None
+    }
+}
+
+macro_rules! forward_policy {
+    () => {
+        fn name(&self) -> &'static str {
+            (**self).name()
+        }
+        fn code(&self) -> u32 {
+            (**self).code()
+        }
+        fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
+            (**self).plan(ctx, out)
+        }
+        fn start(&mut self, condition: Option<&[f32]>, geometry: &PlanGeometry) {
+            (**self).start(condition, geometry)
+        }
+        fn condition_box(&self) -> Option<BBox> {
+            (**self).condition_box()
+        }
+        fn wants_features(&self) -> bool {
+            (**self).wants_features()
+        }
+        fn observe(
+            &mut self,
+            sequence: u64,
+            tracks: &[Track],
+            frame: &crate::planner::FrameInput<'_>,
+        ) {
+            (**self).observe(sequence, tracks, frame)
+        }
+        fn wants_roi(&self) -> bool {
+            (**self).wants_roi()
+        }
+        fn observe_roi(
+            &mut self,
+            sequence: u64,
+            id: u64,
+            rect: &BBox,
+            crop: &mut crate::planner::CropFn<'_>,
+        ) -> Result<(), crate::learned::LearnedError> {
+            (**self).observe_roi(sequence, id, rect, crop)
+        }
+        fn last_failure(&self) -> Option<String> {
+            (**self).last_failure()
+        }
+    };
+}
+
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    forward_policy!();
+}
+
+impl<P: Policy + ?Sized> Policy for &mut P {
+    forward_policy!();
+}
+
+/// The heuristic policies by name and settings: what the daemon's configuration and the
+/// evaluation's methods both build their policy from (the learned policy needs its networks
+/// and is built by [`crate::learned::LearnedPolicy::new`]; the evaluation's text oracle reads
+/// the scene's ground truth and lives there).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PolicyChoice {
+    /// [`FixedPolicy`] at a centre (fractions of the sensor).
+    Fixed {
+        /// Centre.
+        centre: (f64, f64),
+    },
+    /// [`ScriptedPolicy`].
+    Scripted {
+        /// Waypoints, fractions of the sensor.
+        path: Vec<(f64, f64)>,
+        /// Seconds per loop.
+        period_s: f64,
+        /// Frame rate.
+        fps: f64,
+    },
+    /// [`SalientPolicy`] by area or confidence.
+    Salient(Salience),
+    /// [`SaccadePolicy`] over these classes.
+    Saccade {
+        /// Classes visited.
+        classes: Vec<u32>,
+        /// Frames spent on each.
+        dwell: u32,
+    },
+    /// [`FollowPolicy`] from an initial box (sensor pixels).
+    Follow {
+        /// Initial box.
+        initial: BBox,
+    },
+    /// [`OraclePolicy`].
+    Oracle,
+}
+
+impl PolicyChoice {
+    /// The policy.
+    pub fn build(&self) -> Box<dyn Policy + Send> {
+        match self {
+            Self::Fixed { centre } => Box::new(FixedPolicy { centre: *centre }),
+            Self::Scripted { path, period_s, fps } => {
+                Box::new(ScriptedPolicy { path: path.clone(), period_s: *period_s, fps: *fps })
+            }
+            Self::Salient(by) => Box::new(SalientPolicy::new(*by)),
+            Self::Saccade { classes, dwell } => {
+                Box::new(SaccadePolicy::new(classes.clone(), *dwell))
+            }
+            Self::Follow { initial } => Box::new(FollowPolicy::new(*initial)),
+            Self::Oracle => Box::new(OraclePolicy),
+        }
+    }
 }
 
 /// Policy codes in published plans.

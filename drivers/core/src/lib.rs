@@ -27,6 +27,7 @@ pub mod usb;
 
 pub use error::{ErrorKind, SensorError, UsbError};
 pub use fovea_scene::PixelRect;
+pub use schedule::{Applied, PlanError, PlanLimits, RoiScheduler, validate_plan};
 pub use sensor::{
     FrameMeta, FrameSink, PixelFormat, RoiSchedule, RoiTarget, Sensor, SensorCounters, SensorInfo,
     SinkError, StreamConfig, StreamKind, VecSink, flags, validate_schedule,

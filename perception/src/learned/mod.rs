@@ -23,7 +23,8 @@ pub use nets::{NetFacts, POLICY_INPUTS, RoiEncoder, SetTransformerNet};
 pub use tokens::{DET_DIM, MOTION_DIM, TokenBatch, TokenBuilder, TokenShape};
 
 use crate::geometry::BBox;
-use crate::policy::{PlanContext, PlannedWindow, Policy, Window, code};
+use crate::planner::{CropFn, FrameInput};
+use crate::policy::{PlanContext, PlanGeometry, PlannedWindow, Policy, Window, code};
 use crate::tracker::Track;
 
 /// Errors of the learned networks.
@@ -75,13 +76,125 @@ fn splitmix(state: &mut u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// What the learned policy reads between plans, fed by the
+/// [`Planner`](crate::planner::Planner) through the [`Policy`] hooks: the token builder (the
+/// detections' RoIAlign features, the ROI encoder's features of the objects inside the ROI),
+/// the ROI encoder, and the conditioning target's initial box. The learned policy holds one;
+/// so does the training data's behaviour policy, which builds the same tokens without a
+/// network to run.
+#[derive(Debug)]
+pub struct PolicyInputs {
+    builder: TokenBuilder,
+    encoder: Option<RoiEncoder>,
+    condition: Option<BBox>,
+    zeros: Vec<f32>,
+}
+
+impl PolicyInputs {
+    /// Inputs for models of `shape`: no encoder (no ROI features), unconditioned.
+    pub fn new(shape: TokenShape) -> Self {
+        Self {
+            builder: TokenBuilder::new(shape),
+            encoder: None,
+            condition: None,
+            zeros: vec![0.0; shape.global_dim],
+        }
+    }
+
+    /// With the ROI encoder that gives the objects' ROI features.
+    pub fn with_encoder(mut self, encoder: RoiEncoder) -> Self {
+        self.encoder = Some(encoder);
+        self
+    }
+
+    /// Conditions the next stream on the object at `initial` (sensor pixels), or on nothing.
+    pub fn set_condition_box(&mut self, initial: Option<BBox>) {
+        self.condition = initial;
+    }
+
+    /// The conditioning target's initial box (sensor pixels).
+    pub fn condition_box(&self) -> Option<BBox> {
+        self.condition
+    }
+
+    /// The token builder.
+    pub fn builder(&self) -> &TokenBuilder {
+        &self.builder
+    }
+
+    /// The token builder, to feed it by hand.
+    pub fn builder_mut(&mut self) -> &mut TokenBuilder {
+        &mut self.builder
+    }
+
+    /// The ROI encoder.
+    pub fn encoder(&self) -> Option<&RoiEncoder> {
+        self.encoder.as_ref()
+    }
+
+    /// The ROI encoder, given back.
+    pub fn into_encoder(self) -> Option<RoiEncoder> {
+        self.encoder
+    }
+
+    /// A new stream: every track forgotten, the conditioning token set from `features` (the
+    /// RoIAlign features at the condition box in the first frame; zeros when the caller had
+    /// none, so that the box alone conditions).
+    pub fn start(&mut self, features: Option<&[f32]>, g: &PlanGeometry) {
+        self.builder = TokenBuilder::new(self.builder.shape());
+        let image = image_of(g);
+        match self.condition {
+            Some(b) => {
+                let s = 1.0 / g.track_to_sensor;
+                let f = features.unwrap_or(&self.zeros);
+                self.builder.set_condition(Some((f, b.scaled(s, s))), image);
+            }
+            None => self.builder.set_condition(None, image),
+        }
+    }
+
+    /// One frame's detections' features (the tracker was just updated with them).
+    pub fn observe(&mut self, sequence: u64, tracks: &[Track], frame: &FrameInput<'_>) {
+        self.builder.observe_detections(sequence, tracks, frame.detections, frame.features);
+    }
+
+    /// Whether there is an encoder to read crops with.
+    pub fn wants_roi(&self) -> bool {
+        self.encoder.is_some()
+    }
+
+    /// The ROI encoder's features of track `id`'s crop at `rect` (ROI image pixels), read
+    /// through `crop`.
+    ///
+    /// # Errors
+    /// tract failed.
+    pub fn observe_roi(
+        &mut self,
+        sequence: u64,
+        id: u64,
+        rect: &BBox,
+        crop: &mut CropFn<'_>,
+    ) -> Result<(), LearnedError> {
+        let Some(encoder) = self.encoder.as_mut() else { return Ok(()) };
+        let size = encoder.size();
+        let features = encoder.run(|input| crop(rect, size, input))?;
+        self.builder.observe_roi(sequence, id, features);
+        Ok(())
+    }
+}
+
+/// The detector's image size of a plan geometry.
+fn image_of(g: &PlanGeometry) -> (f32, f32) {
+    (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor)
+}
+
 /// The learned policy. Feed it every frame through [`LearnedPolicy::builder_mut`]
 /// (detections' RoIAlign features, ROI crops' features); [`Policy::plan`] then builds the
 /// tokens, runs the Set Transformer and follows the chosen object in each planned frame.
 #[derive(Debug)]
 pub struct LearnedPolicy {
     net: SetTransformerNet,
-    builder: TokenBuilder,
+    inputs: PolicyInputs,
     batch: TokenBatch,
     decode: Decode,
     rng: u64,
@@ -99,7 +212,7 @@ impl LearnedPolicy {
         };
         Self {
             net,
-            builder: TokenBuilder::new(shape),
+            inputs: PolicyInputs::new(shape),
             batch: TokenBatch::default(),
             decode,
             rng,
@@ -108,9 +221,25 @@ impl LearnedPolicy {
         }
     }
 
+    /// With the ROI encoder (without one the policy reads no ROI crops).
+    pub fn with_encoder(mut self, encoder: RoiEncoder) -> Self {
+        self.inputs = self.inputs.with_encoder(encoder);
+        self
+    }
+
+    /// Conditions the next stream on the object at `initial` (sensor pixels), or on nothing.
+    pub fn set_condition_box(&mut self, initial: Option<BBox>) {
+        self.inputs.set_condition_box(initial);
+    }
+
+    /// What the policy has read.
+    pub fn inputs(&self) -> &PolicyInputs {
+        &self.inputs
+    }
+
     /// Forgets every track and restarts the sampler (a new scene or stream).
     pub fn reset(&mut self) {
-        self.builder = TokenBuilder::new(self.net.shape());
+        *self.inputs.builder_mut() = TokenBuilder::new(self.net.shape());
         self.rng = match self.decode {
             Decode::Sample { seed } => seed,
             Decode::Argmax => 0,
@@ -121,7 +250,7 @@ impl LearnedPolicy {
 
     /// The token builder, to feed per-frame features.
     pub fn builder_mut(&mut self) -> &mut TokenBuilder {
-        &mut self.builder
+        self.inputs.builder_mut()
     }
 
     /// The token shape.
@@ -178,14 +307,42 @@ impl Policy for LearnedPolicy {
     fn code(&self) -> u32 {
         code::LEARNED
     }
+    fn start(&mut self, condition: Option<&[f32]>, geometry: &PlanGeometry) {
+        self.reset();
+        self.inputs.start(condition, geometry);
+    }
+    fn condition_box(&self) -> Option<BBox> {
+        self.inputs.condition_box()
+    }
+    fn wants_features(&self) -> bool {
+        true
+    }
+    fn observe(&mut self, sequence: u64, tracks: &[Track], frame: &FrameInput<'_>) {
+        self.inputs.observe(sequence, tracks, frame);
+    }
+    fn wants_roi(&self) -> bool {
+        self.inputs.wants_roi()
+    }
+    fn observe_roi(
+        &mut self,
+        sequence: u64,
+        id: u64,
+        rect: &BBox,
+        crop: &mut CropFn<'_>,
+    ) -> Result<(), LearnedError> {
+        self.inputs.observe_roi(sequence, id, rect, crop)
+    }
+    fn last_failure(&self) -> Option<String> {
+        self.last_error.as_ref().map(ToString::to_string)
+    }
     fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
         out.clear();
         let g = ctx.geometry;
-        let image =
-            (g.sensor_width as f32 / g.track_to_sensor, g.sensor_height as f32 / g.track_to_sensor);
+        let image = image_of(&g);
         let mut batch = std::mem::take(&mut self.batch);
-        self.builder.follow_condition(ctx.tracks, image);
-        self.builder.build(ctx.source_sequence, ctx.tracks, image, &mut batch);
+        let builder = self.inputs.builder_mut();
+        builder.follow_condition(ctx.tracks, image);
+        builder.build(ctx.source_sequence, ctx.tracks, image, &mut batch);
         let shape = self.net.shape();
         let used = batch.ids.len();
         let logits = if used == 0 { Ok(&[][..]) } else { self.net.run(&batch) };
