@@ -91,6 +91,9 @@ pub struct CaptureStage {
     /// frames the thread then waits for plans until shortly before the next frame is due, so a
     /// plan that arrives during the wait still commands that frame.
     pub frame_period: Option<Duration>,
+    /// Lock-step (`sensor.mock.pacing = "lock-step"`, with a policy stage): read the next
+    /// frame only once the policy stage has finished the last one ([`Shared::policy_done`]).
+    pub lock_step: bool,
     /// When failing reads make the state `degraded`.
     pub health: Health,
     /// Added to the sensor's sequences in everything the daemon publishes (and taken off the
@@ -150,10 +153,18 @@ impl CaptureStage {
         let mut health = HealthTracker::new(self.health);
         // When the next sensor frame is due (set after the last stream of a frame).
         let mut next_due: Option<u64> = None;
+        // Lock-step: the policy stage must be done with this host sequence first.
+        let mut await_policy: Option<u64> = None;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Capture, monotonic_ns());
             if let (Some(due), Some(period)) = (next_due.take(), self.frame_period) {
                 self.wait_for_plans(due.saturating_sub(plan_margin(period)));
+            }
+            if let Some(done) = await_policy {
+                if !self.policy_done(done, &[ffov, roi])? {
+                    continue;
+                }
+                await_policy = None;
             }
             while let Ok(plan) = self.plans.try_recv() {
                 if !self.apply(&plan) {
@@ -166,6 +177,9 @@ impl CaptureStage {
                     self.record_read(&mut health, true);
                     let last_of_frame = meta.stream == StreamKind::Roi
                         || !self.streams.roi_in(meta.driver_sequence);
+                    if self.lock_step && last_of_frame {
+                        await_policy = Some(meta.sequence + self.sequence_base + 1);
+                    }
                     if let Some(period) = self.frame_period.filter(|_| last_of_frame) {
                         next_due = Some(meta.timestamp_ns + period.as_nanos() as u64);
                     }
@@ -225,6 +239,28 @@ impl CaptureStage {
             self.shared.mirror(&self.sensor.counters());
         }
         Ok(())
+    }
+
+    /// Lock-step: waits (up to 100 ms, then the caller beats and asks again) until the policy
+    /// stage has finished every frame before host sequence `done`. Meanwhile the publishers
+    /// update their connections, so that a stage that subscribes late gets the newest frame
+    /// from the history.
+    fn policy_done(
+        &self,
+        done: u64,
+        publishers: &[Option<&FramePublisher>],
+    ) -> Result<bool, CaptureError> {
+        let until = monotonic_ns() + 100_000_000;
+        while !self.shutdown.is_requested() && monotonic_ns() < until {
+            if self.shared.policy_done.load(Ordering::Acquire) >= done {
+                return Ok(true);
+            }
+            for p in publishers.iter().flatten() {
+                p.update_connections()?;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        Ok(false)
     }
 
     /// Counts one frame read in the health window and updates the state.

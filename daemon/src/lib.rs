@@ -263,7 +263,7 @@ pub fn open_sensor(cfg: &DaemonConfig) -> Result<Box<dyn Sensor + Send>, DaemonE
     let options =
         UsbSensorOptions { control_timeout: cfg.control_timeout, frame_timeout: cfg.frame_timeout };
     match &cfg.driver {
-        DriverConfig::Mock { scene, pacing, faults } => {
+        DriverConfig::Mock { scene, pacing, faults, .. } => {
             let mut settings = DeviceSettings::new(scene.clone());
             settings.pacing = *pacing;
             settings.max_fps = cfg.streams.fps.max(60.0);
@@ -501,6 +501,7 @@ pub fn run_with(
         DriverConfig::Mock { pacing: fovea_drivers::usb::Pacing::FreeRunning, .. } => None,
         _ => Some(Duration::from_secs_f64(1.0 / streams.fps)),
     };
+    let lock_step = matches!(config.driver, DriverConfig::Mock { lock_step: true, .. });
     let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
     let (det_tx, det_rx) = crossbeam_channel::bounded(8);
     let capture = CaptureStage {
@@ -515,6 +516,7 @@ pub fn run_with(
         streams,
         plans: plan_rx,
         frame_period,
+        lock_step: lock_step && (config.streams.mode.plans() || detector.is_some()),
         health: config.health,
         sequence_base,
         shared: Arc::clone(&shared),
@@ -526,6 +528,7 @@ pub fn run_with(
         shm: shm_config.clone(),
         max_subscribers: config.max_subscribers,
         plan: config.streams.mode.plans(),
+        lock_step,
         planner,
         detections: detector.is_some().then_some(det_rx),
         oracle,

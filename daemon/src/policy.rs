@@ -122,6 +122,10 @@ pub struct PolicyStage {
     pub max_subscribers: usize,
     /// Whether there is an ROI to plan (not in the spatial baseline).
     pub plan: bool,
+    /// Lock-step (`sensor.mock.pacing = "lock-step"`): wait for each frame's ROI before
+    /// reading crops, and say when a frame is done ([`Shared::policy_done`]), which the
+    /// capture thread waits for.
+    pub lock_step: bool,
     /// The planning loop over the configured policy (its horizon already fitted to the
     /// sensor's longest plan).
     pub planner: DaemonPlanner,
@@ -202,8 +206,11 @@ impl PolicyStage {
                         }
                         last = f.sequence;
                     }
+                    // Lock-step: the ROI of this very frame (it is published just after its FFoV).
+                    let wait =
+                        if self.lock_step { Duration::from_millis(20) } else { Duration::ZERO };
                     if let Some(sub) = &roi
-                        && let Some((frame, _)) = sub.latest(Duration::ZERO)?
+                        && let Some(frame) = newest_roi(sub, last, wait, self.lock_step)?
                         && let Err(e) = observe_roi(&mut self.planner, &frame)
                     {
                         crop_errors += 1;
@@ -234,11 +241,13 @@ impl PolicyStage {
                 }
                 (None, None) => break,
             }
+            let Some(seq) = self.planner.last_sequence() else { continue };
+            // Whatever follows (a plan, or none), this frame is done once it is handed over.
+            let _done = Done { shared: &self.shared, next: seq + 1 };
             if !self.plan {
                 continue;
             }
             let oracle = self.oracle.as_ref().map(|o| o as &dyn Oracle);
-            let Some(seq) = self.planner.last_sequence() else { continue };
             let Some(planned) = self.planner.plan(oracle) else { continue };
             let targets = planned
                 .iter()
@@ -287,6 +296,41 @@ impl PolicyStage {
         }
         Ok(())
     }
+}
+
+/// Marks the policy stage done with every frame before `next` when dropped (at the end of a
+/// loop iteration, however it ends).
+struct Done<'a> {
+    shared: &'a Shared,
+    next: u64,
+}
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.shared.policy_done.fetch_max(self.next, std::sync::atomic::Ordering::Release);
+    }
+}
+
+/// The newest ROI frame; in lock-step, the first one at or after sequence `at` (waiting up to
+/// one second for it: a frame without an ROI, `roi-period` > 1, has none).
+fn newest_roi(
+    sub: &fovea_shm::FrameSubscriber,
+    at: u64,
+    wait: Duration,
+    lock_step: bool,
+) -> Result<Option<fovea_shm::Frame>, ShmError> {
+    if !lock_step {
+        return Ok(sub.latest(wait)?.map(|(f, _)| f));
+    }
+    let until = std::time::Instant::now() + Duration::from_secs(1);
+    while std::time::Instant::now() < until {
+        if let Some((f, _)) = sub.latest(wait)?
+            && f.header().sequence >= at
+        {
+            return Ok(Some(f));
+        }
+    }
+    Ok(None)
 }
 
 /// Gives the planner the newest ROI frame: each track predicted wholly inside its window is

@@ -107,6 +107,9 @@ pub struct Shared {
     pub run_id: u64,
     /// Frame reads that failed in a row (damaged, timed out), up to the last one.
     pub consecutive_failures: AtomicU64,
+    /// One past the host sequence of the newest frame the policy stage has finished (observed,
+    /// planned, plan handed to the capture thread); the lock-step capture waits on it.
+    pub policy_done: AtomicU64,
     /// Stages that run (the inference stage only with a detector).
     running: [AtomicBool; 3],
     heartbeats: [AtomicU64; 3],
@@ -143,6 +146,7 @@ impl Shared {
                 .map_or(1, |d| d.as_nanos() as u64)
                 .max(1),
             consecutive_failures: AtomicU64::new(0),
+            policy_done: AtomicU64::new(0),
             running: [AtomicBool::new(true), AtomicBool::new(true), AtomicBool::new(false)],
             heartbeats: [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)],
             latency: Mutex::new(LatencyWindow::new()),

@@ -23,6 +23,9 @@ pub mod source;
 pub mod spec;
 
 pub use learned::LearnedModels;
-pub use sim::{Models, RunResult, progress_steps, replicate_full, run_scene_budget, scene_config};
+pub use sim::{
+    MethodPlans, Models, RunResult, method_plans, progress_steps, replicate_full, run_scene_budget,
+    scene_config,
+};
 pub use source::{Source, Video};
 pub use spec::{Camera, EvalSpec, Kind, Method, SceneSpec, Task};

@@ -327,6 +327,101 @@ impl WholeField {
     }
 }
 
+/// The FFoV of every frame, rendered, and (with `detect`) the saliency detector's output on
+/// it (with `features`, the detections' RoIAlign features and the first frame's map).
+fn saliency_pass(
+    scene: &Source<'_>,
+    start: u64,
+    n_frames: usize,
+    (fw, fh): (u32, u32),
+    models: &mut Models<'_>,
+    detect: bool,
+    features: bool,
+) -> (Vec<SaliencyFrame>, WholeField, OwnedFeatureMap) {
+    let (sw, sh) = scene.sensor();
+    let mut saliency = Vec::with_capacity(n_frames);
+    let mut ffov = WholeField::new(fw, fh, n_frames);
+    let mut first_map = OwnedFeatureMap::default();
+    for n in 0..n_frames {
+        let mut buf = Vec::new();
+        render(scene, start + n as u64, PixelRect::new(0, 0, sw, sh), fw, fh, &mut buf);
+        let mut frame = SaliencyFrame::default();
+        if detect
+            && models.saliency.detect(&frame_view(&buf, fw, fh), &mut frame.detections).is_err()
+        {
+            frame.detections.clear();
+        }
+        if features && let Some(map) = models.saliency.feature_map() {
+            detection_features(&map, &frame.detections, &mut frame.global);
+            if n == 0 {
+                first_map = OwnedFeatureMap::of(&map);
+            }
+        }
+        saliency.push(frame);
+        ffov.frames[n] = OnceCell::from(buf);
+    }
+    (saliency, ffov, first_map)
+}
+
+/// What a foveated method commanded in one scene at one budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MethodPlans {
+    /// The tracked object's id (tracking tasks).
+    pub target: Option<u32>,
+    /// Every plan it sent, in order (ids from 1; sequences are the scene's frame numbers).
+    pub plans: Vec<RoiSchedule>,
+    /// The ROI window the sensor read in each frame (from `start_frame`).
+    pub windows: Vec<Window>,
+}
+
+/// The plans and ROI windows of `method` on `task` (and its first target) in one scene at one
+/// budget: exactly the acquisition [`run_scene_budget`] scores, without the scoring. `None`
+/// for a method that plans nothing (full, spatial, temporal), for `learned` without its
+/// networks, and for a tracking task without a target.
+pub fn method_plans(
+    spec: &EvalSpec,
+    scene_spec: &SceneSpec,
+    scene: &Source<'_>,
+    budget: f64,
+    method: Method,
+    task: Task,
+    models: &mut Models<'_>,
+) -> Option<MethodPlans> {
+    if !method.is_foveated() || (method == Method::Learned && models.learned.is_none()) {
+        return None;
+    }
+    let (sw, sh) = scene.sensor();
+    let n_frames = spec.frames as usize;
+    let start = scene_spec.start_frame;
+    let truth = Truth::of(scene, start, n_frames);
+    let target = if task.is_tracking() {
+        Some(*targets_of(task, scene_spec, &truth, (sw, sh)).first()?)
+    } else {
+        None
+    };
+    let (geometry, fw, fh) = foveated_geometry(sw, sh, budget);
+    let learned_run = method == Method::Learned;
+    let (saliency, _, first_map) = saliency_pass(
+        scene,
+        start,
+        n_frames,
+        (fw, fh),
+        models,
+        method != Method::Oracle,
+        learned_run,
+    );
+    let learned = if learned_run {
+        models.learned.as_deref_mut().map(|m| LearnedRun {
+            models: m,
+            scene,
+            first_map: &first_map,
+        })
+    } else {
+        None
+    };
+    Some(schedule(spec, method, task, target, &geometry, &saliency, &truth, start, learned))
+}
+
 /// Simulates one scene at one budget for every requested method and task.
 ///
 /// # Panics
@@ -352,34 +447,18 @@ pub fn run_scene_budget(
     // detector need not run (the FFoV is still rendered: it is what they acquire).
     let need_saliency = spec.methods.iter().any(|m| m.is_foveated() && *m != Method::Oracle);
     let need_features = spec.methods.contains(&Method::Learned) && models.learned.is_some();
-    let mut saliency: Vec<SaliencyFrame> = Vec::new();
-    let mut ffov = WholeField::new(fw, fh, n_frames);
-    let mut first_map = OwnedFeatureMap::default();
-    if need_ffov {
-        for n in 0..n_frames {
-            let mut buf = Vec::new();
-            render(scene, start + n as u64, PixelRect::new(0, 0, sw, sh), fw, fh, &mut buf);
-            let mut frame = SaliencyFrame::default();
-            if need_saliency
-                && models.saliency.detect(&frame_view(&buf, fw, fh), &mut frame.detections).is_err()
-            {
-                frame.detections.clear();
-            }
-            if need_features && let Some(map) = models.saliency.feature_map() {
-                detection_features(&map, &frame.detections, &mut frame.global);
-                if n == 0 {
-                    first_map = OwnedFeatureMap::of(&map);
-                }
-            }
-            saliency.push(frame);
-            ffov.frames[n] = OnceCell::from(buf);
-        }
+    let (saliency, ffov, first_map) = if need_ffov {
+        let pass =
+            saliency_pass(scene, start, n_frames, (fw, fh), models, need_saliency, need_features);
         progress(&format!(
             "scene {} budget {budget}: {} on {n_frames} FFoV frames",
             scene_spec.seed,
             if need_saliency { "saliency" } else { "rendered" }
         ));
-    }
+        pass
+    } else {
+        (Vec::new(), WholeField::new(fw, fh, n_frames), OwnedFeatureMap::default())
+    };
 
     let ctx = Ctx { spec, scene, truth: &truth, start, sensor: (sw, sh) };
     let mut reads = ReadCache::default();
@@ -431,9 +510,12 @@ pub fn run_scene_budget(
                 } else {
                     None
                 };
-                Some(schedule(
-                    spec, method, task, target, &geometry, &saliency, &truth, start, learned,
-                ))
+                Some(
+                    schedule(
+                        spec, method, task, target, &geometry, &saliency, &truth, start, learned,
+                    )
+                    .windows,
+                )
             } else {
                 None
             };
@@ -674,7 +756,7 @@ fn schedule(
     truth: &Truth,
     start: u64,
     learned: Option<LearnedRun<'_>>,
-) -> Vec<Window> {
+) -> MethodPlans {
     let n_frames = saliency.len();
     let initial = target.and_then(|(id, _)| truth.find(0, id));
     let read: Rc<RefCell<HashSet<u32>>> = Rc::new(RefCell::new(HashSet::new()));
@@ -705,6 +787,7 @@ fn schedule(
     let mut link = SensorLink::new(g, spec.control_delay, usize::MAX);
     let mut roi_buf = Vec::new();
     let mut windows = Vec::with_capacity(n_frames);
+    let mut plans = Vec::new();
     for (n, frame) in saliency.iter().enumerate() {
         let seq = start + n as u64;
         // The window of this frame was decided by plans that reached the sensor before it.
@@ -726,8 +809,9 @@ fn schedule(
             }
         }
         if let Some(plan) = planner.plan(oracle.as_ref().map(|o| o as &dyn Oracle)) {
-            if let Err(e) = link.send(seq, plan) {
-                note(format!("plan of frame {seq} refused: {e}"));
+            match link.send(seq, plan) {
+                Ok(sent) => plans.push(sent),
+                Err(e) => note(format!("plan of frame {seq} refused: {e}")),
             }
             if let Some(e) = planner.policy().last_failure() {
                 note(format!("policy at frame {seq}: {e}"));
@@ -738,7 +822,7 @@ fn schedule(
             note_read(&mut read.borrow_mut(), truth, n, &current, spec.text_min_height_px);
         }
     }
-    windows
+    MethodPlans { target: target.map(|t| t.0), plans, windows }
 }
 
 /// The ground-truth oracle for reading: visits the nearest visible unread text patch.

@@ -214,13 +214,14 @@ impl Default for RawReplay {
 pub(super) enum MockPacing {
     Realtime,
     FreeRunning,
+    LockStep,
 }
 
 impl From<MockPacing> for fovea_drivers::usb::Pacing {
     fn from(p: MockPacing) -> Self {
         match p {
             MockPacing::Realtime => Self::Realtime,
-            MockPacing::FreeRunning => Self::FreeRunning,
+            MockPacing::FreeRunning | MockPacing::LockStep => Self::FreeRunning,
         }
     }
 }

@@ -20,6 +20,12 @@ pub enum DriverConfig {
         scene: SceneConfig,
         /// Realtime or free-running.
         pacing: fovea_drivers::usb::Pacing,
+        /// `pacing = "lock-step"`: the device free-runs and the capture thread reads frame
+        /// `n + 1` only once the policy stage has finished frame `n` (its detections, its ROI,
+        /// its plan sent), so every frame goes through every stage and a plan made from frame
+        /// `n` commands frame `n + 1` on: runs replay exactly, as the evaluation's simulation
+        /// with a control delay of 1.
+        lock_step: bool,
         /// Faults the mock device injects on its own (`[sensor.mock.faults]`; all zero: none).
         faults: FaultRates,
     },
@@ -147,7 +153,12 @@ fn mock(
     };
     fovea_scene::Scene::new(scene.clone())
         .map_err(|e| ConfigError::key(file, "sensor.mock", e.to_string()))?;
-    Ok(DriverConfig::Mock { scene, pacing: m.pacing.into(), faults: faults(&m.faults, file)? })
+    Ok(DriverConfig::Mock {
+        scene,
+        pacing: m.pacing.into(),
+        lock_step: m.pacing == super::raw::MockPacing::LockStep,
+        faults: faults(&m.faults, file)?,
+    })
 }
 
 /// A probability: 0 to 1, both included.

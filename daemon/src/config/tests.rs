@@ -111,7 +111,7 @@ fn errors_name_the_key_and_the_reason() {
         (
             "[sensor.mock]\npacing = \"slow\"\n",
             "sensor.mock.pacing",
-            "unknown variant `slow`, expected `realtime` or `free-running`",
+            "unknown variant `slow`, expected one of `realtime`, `free-running`, `lock-step`",
         ),
         ("[sensor.mock]\nplayers = 99\n", "sensor.mock", "objects requested"),
         ("[sensor.usb]\nvid = 0x12345\n", "sensor.usb.vid", "0..=0xffff"),
