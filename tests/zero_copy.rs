@@ -24,9 +24,15 @@ mod counting_allocator {
     pub static LARGE_COUNT: AtomicU64 = AtomicU64::new(0);
     pub static LARGEST: AtomicU64 = AtomicU64::new(0);
 
+    thread_local! {
+        /// This thread's allocations (a const-initialised cell: reading it never allocates).
+        pub static MINE: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+    }
+
     pub struct Counting;
 
     fn record(size: usize) {
+        MINE.with(|m| m.set(m.get() + 1));
         COUNT.fetch_add(1, Ordering::Relaxed);
         BYTES.fetch_add(size as u64, Ordering::Relaxed);
         LARGEST.fetch_max(size as u64, Ordering::Relaxed);
@@ -72,8 +78,149 @@ fn snapshot() -> (u64, u64, u64) {
     )
 }
 
+/// The two tests run one after the other: the daemon's counts are process-wide.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// This thread's allocations so far.
+fn mine() -> u64 {
+    counting_allocator::MINE.with(std::cell::Cell::get)
+}
+
+/// The policy thread's loop, `fovea_perception::Planner`, allocates nothing per frame once
+/// warm: a mock scene's FFoV frames through the detector first (outside the count), then the
+/// planner fed frame by frame (tracker update, the policy's hooks, a plan every `T_a` frames)
+/// for `largest`, `follow` and the learned policy (its ROI crops included), counted on this
+/// thread alone.
+#[test]
+fn the_planner_allocates_nothing_per_frame_after_warm_up() {
+    use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
+    use fovea_perception::learned::{
+        Decode, LearnedPolicy, RoiEncoder, SetTransformerNet, crop_resized, roi_align,
+        roi_align_len,
+    };
+    use fovea_perception::policy::{Policy, PolicyChoice, Salience};
+    use fovea_perception::{Cadence, Detection, FrameInput, Planner, RoiInput, TrackerConfig};
+
+    let models = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let read = |p: &str| std::fs::read(models.join(p)).unwrap();
+    let mut det = YoloDetector::new(
+        &read("detector/fovea-yolo11n-det-480x288.onnx"),
+        DetectorConfig::default(),
+    )
+    .unwrap();
+    let scene = fovea_system_tests::default_scene();
+    let (sw, sh, fw, fh) = (1920u32, 1080u32, 480u32, 270u32);
+    let frames = 160u64;
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    // (detections, their RoIAlign features)
+    let mut inputs: Vec<(Vec<Detection>, Vec<f32>)> = Vec::new();
+    for n in 0..frames {
+        let all = fovea_scene::PixelRect::new(0, 0, sw, sh);
+        let ffov = fovea_system_tests::render_rgb(&scene, n, all, fw, fh);
+        let view = FrameView {
+            data: &ffov,
+            width: fw,
+            height: fh,
+            stride: fw as usize * 3,
+            format: FrameFormat::Rgb24,
+        };
+        let mut d = Vec::new();
+        det.detect(&view, &mut d).unwrap();
+        let map = det.feature_map().unwrap();
+        let k = roi_align_len(map.channels);
+        let mut f = vec![0.0; k * d.len()];
+        for (i, x) in d.iter().enumerate() {
+            roi_align(&map, &x.bbox, &mut f[i * k..(i + 1) * k]);
+        }
+        inputs.push((d, f));
+    }
+    let g = fovea_perception::policy::PlanGeometry {
+        sensor_width: sw,
+        sensor_height: sh,
+        roi_width: 480,
+        roi_height: 270,
+        track_to_sensor: 4.0,
+    };
+    let target =
+        inputs[0].0.iter().find(|d| d.class == 1).map(|d| d.bbox.scaled(4.0, 4.0)).unwrap();
+    let learned = || {
+        let net = SetTransformerNet::new(&read("policy/fovea-policy-tracking.onnx"), 1).unwrap();
+        let enc = RoiEncoder::new(&read("policy/fovea-mobilenetv3-small-roi96.onnx"), 1).unwrap();
+        let mut p = LearnedPolicy::new(net, Decode::Argmax).with_encoder(enc);
+        p.set_condition_box(Some(target));
+        Box::new(p) as Box<dyn Policy + Send>
+    };
+    let policies: Vec<(&str, Box<dyn Policy + Send>)> = vec![
+        ("largest", PolicyChoice::Salient(Salience::Largest).build()),
+        ("follow", PolicyChoice::Follow { initial: target }.build()),
+        ("learned", learned()),
+    ];
+    let warm = 80usize;
+    for (name, policy) in policies {
+        let mut planner = Planner::new(
+            policy,
+            TrackerConfig::default(),
+            g,
+            Cadence { horizon: 16, replan_interval: 8 },
+        );
+        let mut window = g.centre();
+        // Allocations after warm-up: tracker and policy hooks; ROI crops; plans.
+        let (mut observing, mut cropping, mut planning) = (0u64, 0u64, 0u64);
+        let mut plans = 0;
+        for (n, (d, f)) in inputs.iter().enumerate() {
+            // The ROI frame, as the sensor would read it (rendered outside the count).
+            let rect = fovea_scene::PixelRect::new(window.x, window.y, window.width, window.height);
+            let pixels =
+                fovea_system_tests::render_rgb(&scene, n as u64, rect, window.width, window.height);
+            let view = FrameView {
+                data: &pixels,
+                width: window.width,
+                height: window.height,
+                stride: window.width as usize * 3,
+                format: FrameFormat::Rgb24,
+            };
+            let before = mine();
+            let frame =
+                FrameInput { sequence: n as u64, detections: d, features: f, condition: None };
+            planner.observe(&frame);
+            let a1 = mine();
+            let roi = RoiInput { sequence: n as u64, window, scale: (1.0, 1.0) };
+            planner
+                .observe_roi(&roi, &mut |b, size, input| crop_resized(&view, b, size, input))
+                .unwrap();
+            let a2 = mine();
+            if let Some(p) = planner.plan(None) {
+                window = p[0].window;
+                plans += 1;
+            }
+            if n >= warm {
+                observing += a1 - before;
+                cropping += a2 - a1;
+                planning += mine() - a2;
+            }
+            drop(pixels);
+        }
+        let per = |v: u64| v as f64 / (inputs.len() - warm) as f64;
+        eprintln!(
+            "{name}: allocations per frame after {warm} frames: {:.2} observing, {:.2} reading ROI crops, {:.2} planning ({plans} plans)",
+            per(observing),
+            per(cropping),
+            per(planning)
+        );
+        assert!(plans >= 20, "{name}: {plans} plans");
+        assert_eq!(observing, 0, "{name}: the tracker or the policy's observe hook allocates");
+        if name != "learned" {
+            assert_eq!(cropping + planning, 0, "{name}: planning allocates");
+        }
+        // The learned policy's networks run in tract, which allocates each operator's output
+        // on every run (MobileNetV3-Small per crop, the Set Transformer per plan): counted
+        // above, not held to zero.
+    }
+}
+
 #[test]
 fn no_payload_sized_allocation_per_frame_after_warm_up() {
+    let _serial = SERIAL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let domain = Domain::new();
     let text = format!("[services]\niceoryx2-config = \"{}\"\n", domain.iceoryx2_config.display());
     let config = DaemonConfig::parse(&text, "zero_copy.toml", domain.dir.path()).unwrap();

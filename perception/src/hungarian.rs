@@ -19,6 +19,19 @@ impl Hungarian {
         Self::default()
     }
 
+    /// A solver whose buffers hold problems of up to `n` rows and columns without growing.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            u: Vec::with_capacity(n + 1),
+            v: Vec::with_capacity(n + 1),
+            p: Vec::with_capacity(n + 1),
+            way: Vec::with_capacity(n + 1),
+            minv: Vec::with_capacity(n + 1),
+            used: Vec::with_capacity(n + 1),
+            transposed: Vec::with_capacity(n * n),
+        }
+    }
+
     /// Assigns rows to columns minimising the total cost of `cost` (row-major, `rows × cols`).
     /// `out[r]` is the column of row `r`, or `None` when there are more rows than columns and
     /// `r` is left out. Every row gets a column when `rows <= cols`.

@@ -147,7 +147,13 @@ pub struct Tracker {
     trk_matched: Vec<bool>,
     rows: Vec<usize>,
     cols: Vec<usize>,
+    /// Buffers for new tracks: 64 made up front, and those of dead tracks given back, so
+    /// that births allocate nothing while fewer than 64 tracks live.
+    spare: Vec<TrackBuffers>,
 }
+
+/// A track's heap buffers: its history and its class votes.
+type TrackBuffers = (VecDeque<HistoryEntry>, Vec<(u32, u32)>);
 
 /// Cost of an infeasible pair (IoU below the threshold or another class in the first stage).
 const INFEASIBLE: f64 = 1e6;
@@ -161,13 +167,16 @@ impl Tracker {
             next_id: 1,
             frames_seen: 0,
             last_frame: None,
-            hungarian: Hungarian::new(),
+            hungarian: Hungarian::with_capacity(64),
             cost: Vec::with_capacity(64 * 64),
             assignment: Vec::with_capacity(64),
             det_matched: Vec::with_capacity(64),
             trk_matched: Vec::with_capacity(64),
             rows: Vec::with_capacity(64),
             cols: Vec::with_capacity(64),
+            spare: (0..64)
+                .map(|_| (VecDeque::with_capacity(cfg.history.max(1)), Vec::with_capacity(4)))
+                .collect(),
         }
     }
 
@@ -251,7 +260,12 @@ impl Tracker {
             if self.det_matched[di] {
                 continue;
             }
-            let mut history = VecDeque::with_capacity(self.cfg.history.max(1));
+            let (mut history, mut class_votes) = self.spare.pop().unwrap_or_else(|| {
+                (VecDeque::with_capacity(self.cfg.history.max(1)), Vec::with_capacity(4))
+            });
+            history.clear();
+            class_votes.clear();
+            class_votes.push((d.class, 1));
             push_history(
                 &mut history,
                 self.cfg.history,
@@ -268,12 +282,22 @@ impl Tracker {
                 first_frame: frame,
                 last_detection: d.bbox,
                 history,
-                class_votes: vec![(d.class, 1)],
+                class_votes,
             });
             self.next_id += 1;
         }
         let max_age = self.cfg.max_age;
-        self.tracks.retain(|t| t.time_since_update <= max_age);
+        let mut i = 0;
+        while i < self.tracks.len() {
+            if self.tracks[i].time_since_update > max_age {
+                let dead = self.tracks.remove(i);
+                if self.spare.len() < self.spare.capacity() {
+                    self.spare.push((dead.history, dead.class_votes));
+                }
+            } else {
+                i += 1;
+            }
+        }
     }
 
     /// One Hungarian round between unmatched tracks and unmatched detections.

@@ -346,11 +346,14 @@ impl Policy for LearnedPolicy {
         let shape = self.net.shape();
         let used = batch.ids.len();
         let logits = if used == 0 { Ok(&[][..]) } else { self.net.run(&batch) };
+        // The last plan's buffer, reused.
+        let mut p = std::mem::take(&mut self.probabilities);
+        p.clear();
         let probabilities = match logits {
             Ok(l) if used > 0 => {
                 self.last_error = None;
                 let n = shape.max_objects;
-                let mut p = vec![0.0f32; shape.horizon * n];
+                p.resize(shape.horizon * n, 0.0);
                 for k in 0..shape.horizon {
                     let row = &l[k * n..k * n + used];
                     let m = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
@@ -361,15 +364,15 @@ impl Policy for LearnedPolicy {
                 }
                 p
             }
-            Ok(_) => Vec::new(),
+            Ok(_) => p,
             Err(e) => {
                 self.last_error = Some(e);
-                Vec::new()
+                p
             }
         };
         self.batch = batch;
         if probabilities.is_empty() {
-            self.probabilities.clear();
+            self.probabilities = probabilities;
             for k in 1..=u64::from(ctx.horizon) {
                 out.push(PlannedWindow {
                     sequence: ctx.source_sequence + k,
@@ -384,8 +387,8 @@ impl Policy for LearnedPolicy {
         for k in 1..=ctx.horizon as usize {
             // Beyond the model's horizon the last frame's choice is repeated.
             let row_k = (k - 1).min(shape.horizon - 1);
-            let row = probabilities[row_k * n..row_k * n + used].to_vec();
-            let slot = self.choose(&row);
+            let row = &probabilities[row_k * n..row_k * n + used];
+            let slot = self.choose(row);
             let id = self.batch.ids[slot];
             let Some(t) = ctx.tracks.iter().find(|t| t.id == id) else { continue };
             let (cx, cy) = g.to_sensor(&t.predicted(k as u32)).centre();

@@ -79,12 +79,22 @@ struct FrameFeatures {
     global: Option<Vec<f32>>,
 }
 
+/// Gives a forgotten frame's buffers back.
+fn recycle(spare: &mut Vec<Vec<f32>>, f: FrameFeatures) {
+    spare.extend(f.roi);
+    spare.extend(f.global);
+}
+
 /// Remembers each track's visual features over the last `T_o` frames and builds tokens.
 /// Pure: frames are numbers, features are passed in.
 #[derive(Debug, Clone)]
 pub struct TokenBuilder {
     shape: TokenShape,
     memory: HashMap<u64, VecDeque<FrameFeatures>>,
+    /// Feature buffers and queues for new frames and tracks: made up front, and those of
+    /// forgotten frames and tracks given back, so feeding the builder allocates nothing.
+    spare_features: Vec<Vec<f32>>,
+    spare_queues: Vec<VecDeque<FrameFeatures>>,
     cond: Vec<f32>,
     anchor: Option<Anchor>,
 }
@@ -105,7 +115,17 @@ fn normalised(b: &BBox, w: f32, h: f32) -> [f32; 4] {
 impl TokenBuilder {
     /// An empty builder for models of `shape`.
     pub fn new(shape: TokenShape) -> Self {
-        Self { shape, memory: HashMap::new(), cond: vec![0.0; shape.cond_len()], anchor: None }
+        // Room for 32 tracks' features over `T_o` frames and 64 tracks' queues up front, so
+        // that a scene's busiest moment allocates nothing either.
+        let dim = shape.roi_dim.max(shape.global_dim);
+        Self {
+            shape,
+            memory: HashMap::with_capacity(64),
+            spare_features: (0..2 * shape.history * 32).map(|_| Vec::with_capacity(dim)).collect(),
+            spare_queues: (0..64).map(|_| VecDeque::with_capacity(shape.history + 1)).collect(),
+            cond: vec![0.0; shape.cond_len()],
+            anchor: None,
+        }
     }
 
     /// The shapes.
@@ -113,9 +133,16 @@ impl TokenBuilder {
         self.shape
     }
 
-    fn entry(&mut self, id: u64, frame: u64) -> &mut FrameFeatures {
+    /// Keeps `features` as track `id`'s ROI (`roi`) or RoIAlign features of `frame`, in a
+    /// reused buffer.
+    fn store(&mut self, id: u64, frame: u64, roi: bool, features: &[f32]) {
         let keep = self.shape.history as u64;
-        let q = self.memory.entry(id).or_default();
+        let spare = &mut self.spare_features;
+        let mut buf = spare.pop().unwrap_or_default();
+        buf.clear();
+        buf.extend_from_slice(features);
+        let queues = &mut self.spare_queues;
+        let q = self.memory.entry(id).or_insert_with(|| queues.pop().unwrap_or_default());
         // Observations may arrive out of order (the daemon sees an ROI frame before the
         // detections of an older frame): keep the queue sorted, one entry per frame, and only
         // the frames within `T_o` of the newest.
@@ -127,10 +154,13 @@ impl TokenBuilder {
             }
         };
         let newest = q.back().map_or(frame, |f| f.frame);
-        let stale = q.iter().take_while(|f| f.frame + keep <= newest).count();
-        q.drain(..stale.min(at));
-        let at = at - stale.min(at);
-        &mut q[at]
+        let stale = q.iter().take_while(|f| f.frame + keep <= newest).count().min(at);
+        for f in q.drain(..stale) {
+            recycle(spare, f);
+        }
+        let slot = &mut q[at - stale];
+        let old = if roi { slot.roi.replace(buf) } else { slot.global.replace(buf) };
+        spare.extend(old);
     }
 
     /// Records the RoIAlign features of the detections of `frame` for the tracks they were
@@ -144,7 +174,17 @@ impl TokenBuilder {
         global: &[f32],
     ) {
         let g = self.shape.global_dim;
-        self.memory.retain(|id, _| tracks.iter().any(|t| t.id == *id));
+        let (spare, queues) = (&mut self.spare_features, &mut self.spare_queues);
+        self.memory.retain(|id, q| {
+            let live = tracks.iter().any(|t| t.id == *id);
+            if !live {
+                for f in q.drain(..) {
+                    recycle(spare, f);
+                }
+                queues.push(std::mem::take(q));
+            }
+            live
+        });
         for t in tracks.iter().filter(|t| t.time_since_update == 0) {
             let last = t.last_detection();
             let matched = detections.iter().position(|d| d.bbox == last).or_else(|| {
@@ -159,8 +199,7 @@ impl TokenBuilder {
             if let Some(i) = matched
                 && global.len() >= (i + 1) * g
             {
-                let v = global[i * g..(i + 1) * g].to_vec();
-                self.entry(t.id, frame).global = Some(v);
+                self.store(t.id, frame, false, &global[i * g..(i + 1) * g]);
             }
         }
     }
@@ -169,8 +208,7 @@ impl TokenBuilder {
     pub fn observe_roi(&mut self, frame: u64, id: u64, features: &[f32]) {
         let r = self.shape.roi_dim;
         if features.len() >= r {
-            let v = features[..r].to_vec();
-            self.entry(id, frame).roi = Some(v);
+            self.store(id, frame, true, &features[..r]);
         }
     }
 
