@@ -8,7 +8,10 @@
 #
 # Slow tiers are the features of tests/Cargo.toml; a test target that requires one belongs to
 # it (`scripts/test.sh --list` prints them). `--no-fail-fast` everywhere: one failing test
-# binary does not hide the results of the others.
+# binary does not hide the results of the others. One more slow tier, `training`, is the
+# training project's pytest tests (train/tests: a tiny policy training run, its export and
+# ONNX-vs-PyTorch parity) in train/.venv, which train/setup-venv.sh fills (torch from PyPI
+# with its CUDA libraries, about 3 GB; in the background while cargo builds).
 #
 # The fresh-clone check (the tests in a clone of HEAD with nothing beside it) is
 # scripts/fresh-clone-test.sh, not a step here: it added 695 s to a 988 s run on 2026-12-17,
@@ -30,8 +33,9 @@ for t in pkg["targets"]:
     for f in t.get("required-features", []):
         tiers.setdefault(f, []).append(t["name"])
 print(json.dumps(tiers))')
-tier_names=$(python3 -c 'import json, sys; print(" ".join(sorted(json.loads(sys.argv[1]))))' "$tiers_json")
-all_features=$(for t in $tier_names; do printf 'fovea_system_tests/%s,' "$t"; done)
+cargo_tiers=$(python3 -c 'import json, sys; print(" ".join(sorted(json.loads(sys.argv[1]))))' "$tiers_json")
+tier_names="$cargo_tiers training"
+all_features=$(for t in $cargo_tiers; do printf 'fovea_system_tests/%s,' "$t"; done)
 all_features=${all_features%,}
 
 tier=${1:-all}
@@ -43,6 +47,7 @@ case "$tier" in
 import json, sys
 for tier, targets in sorted(json.loads(sys.argv[1]).items()):
     print(tier + ": " + " ".join(targets))' "$tiers_json"
+    echo "training: pytest train/tests"
     exit 0 ;;
   all|quick) ;;
   *) [[ " $tier_names " == *" $tier "* ]] || { echo "test.sh: unknown tier '$tier' (all, quick, $tier_names)" >&2; exit 2; } ;;
@@ -53,8 +58,31 @@ step() { printf '\ntest.sh [%s, %d s]: %s\n' "$tier" $((SECONDS - start)) "$*" >
 
 step "installing the test tools"
 scripts/setup.sh test
+venv_pid=
+if [[ $tier == all || $tier == training ]]; then
+  mkdir -p target
+  step "train/setup-venv.sh test (in the background, log target/setup-venv.log)"
+  train/setup-venv.sh test > target/setup-venv.log 2>&1 &
+  venv_pid=$!
+fi
+# The training tier: train/.venv ready, then pytest.
+run_pytest() {
+  step "waiting for train/setup-venv.sh"
+  if ! wait "$venv_pid"; then
+    cat target/setup-venv.log >&2
+    step "FAILED: train/setup-venv.sh"
+    return 1
+  fi
+  step "pytest train/tests"
+  (cd train && .venv/bin/python -m pytest -q tests)
+}
 step "cargo fmt --check"
 cargo fmt --all -- --check
+if [[ $tier == training ]]; then
+  run_pytest || { step "FAILED: pytest"; exit 1; }
+  step "passed"
+  exit 0
+fi
 # Clippy lints the workspace's crates while they are compiled for the build and the tests:
 # clippy-driver is the workspace's rustc wrapper (as under `cargo clippy`, which sets the same
 # two variables), so its lints and `-D warnings` apply to every target this run compiles, and
@@ -92,8 +120,12 @@ select=(--workspace)
 step "cargo test ${select[*]} ${feature_args[*]}"
 tests_rc=0
 cargo test "${select[@]}" --locked --no-fail-fast "${feature_args[@]}" || tests_rc=$?
-if ((tests_rc)); then
-  step "FAILED: tests (exit $tests_rc)"
+pytest_rc=0
+if [[ $tier == all ]]; then
+  run_pytest || pytest_rc=$?
+fi
+if ((tests_rc || pytest_rc)); then
+  step "FAILED: tests (cargo exit $tests_rc, pytest exit $pytest_rc)"
   exit 1
 fi
 step "passed"

@@ -21,11 +21,10 @@ here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 what="${1:-detector}"
 
-if [[ ! -x "$here/.venv/bin/python" ]]; then
-  python3 -m venv "$here/.venv"
-fi
-"$here/.venv/bin/pip" install --quiet --upgrade pip
-"$here/.venv/bin/pip" install --quiet -r "$here/requirements.txt"
+# The venv with this pipeline's pinned requirements and the project itself (editable).
+case "$what" in policy) pipeline=policy ;; *) pipeline=detector ;; esac
+"$here/setup-venv.sh" "$pipeline"
+py="$here/.venv/bin/python"
 
 # The whole workspace, as every other release build here: building one package alone unifies
 # features differently and recompiles tract.
@@ -55,14 +54,14 @@ case "$what" in
     data="$datadir/detect"
     render_detector_data "$data" "${TRAIN_IMAGES:-1600}" "${VAL_IMAGES:-400}" 2026 detect
     cd "$here"
-    "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" \
+    "$py" -m detector.train --task detect --data "$data/data.yaml" \
       --epochs "${EPOCHS:-10}" --imgsz 480 --export-hw "288,480" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-det --out "$here/runs/stage1-onnx" ${RESUME:+--resume}
     # Stage 2: the whole model fine-tuned on a fresh render with boxes grown to 12 px, which
     # gives the ball (3-6 px at the FFoV) an anchor of its own; this is the committed model.
     data2="$datadir/detect2"
     render_detector_data "$data2" "${TRAIN_IMAGES:-1600}" "${VAL_IMAGES:-400}" 2026 detect --min-box 12
-    "$here/.venv/bin/python" detector/train.py --task detect --data "$data2/data.yaml" \
+    "$py" -m detector.train --task detect --data "$data2/data.yaml" \
       --finetune "$here/runs/fovea-yolo11n-det-best.pt" --epochs "${EPOCHS2:-6}" --imgsz 480 \
       --export-hw "288,480;160,256" --batch 16 --runs "$here/runs" --name fovea-yolo11n-det-stage2 \
       --stem fovea-yolo11n-det --out "$models/detector" ${RESUME:+--resume}
@@ -71,7 +70,7 @@ case "$what" in
     # FFoV (0.25 of the sensor's side, budget 1/8), per class.
     heldout="$datadir/detect-heldout-ffov"
     render_detector_data "$heldout" 1 400 2031 detect --min-box 12 --extra-scales 0.25
-    "$here/.venv/bin/python" detector/val.py --weights "$here/runs/fovea-yolo11n-det-stage2-best.pt" \
+    "$py" -m detector.val --weights "$here/runs/fovea-yolo11n-det-stage2-best.pt" \
       --data "$heldout/data.yaml" --imgsz 480
     ;;
   detector-p2)
@@ -87,11 +86,11 @@ case "$what" in
     render_detector_data "$datadir/detect-heldout-ffov" 1 400 2031 detect --min-box 12 --extra-scales 0.25
     crops="$datadir/detect2-crops"
     cd "$here"
-    "$here/.venv/bin/python" detector/crops.py --data "$datadir/detect2" --out "$crops"
-    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml --init "$init" \
+    "$py" -m detector.crops --data "$datadir/detect2" --out "$crops"
+    "$py" -m detector.train --task detect --arch detector/yolo11n-p2.yaml --init "$init" \
       --no-warmup --data "$crops/data.yaml" --epochs 1 --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 \
       --cls-pw 0.5 --runs "$here/runs" --name fovea-yolo11n-det-p2a --out "$here/runs/p2-onnx"
-    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+    "$py" -m detector.train --task detect --arch detector/yolo11n-p2.yaml \
       --init "$here/runs/fovea-yolo11n-det-p2a-best.pt" --no-warmup --data "$crops/data-ball.yaml" \
       --epochs "${EPOCHS:-6}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
       --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2b --out "$here/runs/p2-onnx"
@@ -100,19 +99,19 @@ case "$what" in
     # model (the crops' fitness picks earlier best.pt files, which find less of the ball on the
     # whole held-out frames); it is validated there, exported, and copied into models/. The
     # held-out table goes into its card (fovea-yolo11n-det-p2.json) by hand.
-    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+    "$py" -m detector.train --task detect --arch detector/yolo11n-p2.yaml \
       --init "$here/runs/fovea-yolo11n-det-p2b-best.pt" --no-warmup --data "$crops/data-ball.yaml" \
       --epochs "${EPOCHS_C:-4}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
       --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2d --out "$here/runs/p2-onnx"
-    "$here/.venv/bin/python" detector/train.py --task detect --arch detector/yolo11n-p2.yaml \
+    "$py" -m detector.train --task detect --arch detector/yolo11n-p2.yaml \
       --init "$here/runs/fovea-yolo11n-det-p2d/weights/last.pt" --no-warmup --data "$crops/data-ball.yaml" \
       --epochs "${EPOCHS_D:-4}" --imgsz 256 --export-hw "288,480" --batch 16 --nbs 16 --cls-pw 0.5 \
       --freeze 23 --lr0 0.003 --runs "$here/runs" --name fovea-yolo11n-det-p2e --out "$here/runs/p2-onnx"
     final="$here/runs/fovea-yolo11n-det-p2e/weights/last.pt"
-    "$here/.venv/bin/python" detector/val.py --weights "$final" \
+    "$py" -m detector.val --weights "$final" \
       --data "$datadir/detect-heldout-ffov/data.yaml" --imgsz 480
     cp "$final" "$models/detector/fovea-yolo11n-det-p2.pt"
-    "$here/.venv/bin/python" detector/export.py --weights "$models/detector/fovea-yolo11n-det-p2.pt" \
+    "$py" -m detector.export --weights "$models/detector/fovea-yolo11n-det-p2.pt" \
       --hw 288,480 --out "$models/detector/fovea-yolo11n-det-p2-480x288.onnx"
     ;;
   detector-pets09)
@@ -126,7 +125,7 @@ case "$what" in
     "$root/target/release/fovea" dataset footage --out "$data" --frames "$footage/png" \
       --det "$root/tests/data/mot/PETS09-S2L1/det.txt" --first 1 --last 400
     cd "$here"
-    "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" --finetune "$init" \
+    "$py" -m detector.train --task detect --data "$data/data.yaml" --finetune "$init" \
       --epochs "${EPOCHS:-12}" --imgsz 256 --export-hw "192,256" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-det-pets09 --out "$models/detector" ${RESUME:+--resume}
     ;;
@@ -137,7 +136,7 @@ case "$what" in
     data="$datadir/detect256"
     render_detector_data "$data" "${TRAIN_IMAGES:-400}" "${VAL_IMAGES:-100}" 2026 detect --min-box 12
     cd "$here"
-    "$here/.venv/bin/python" detector/train.py --task detect --data "$data/data.yaml" --finetune "$init" \
+    "$py" -m detector.train --task detect --data "$data/data.yaml" --finetune "$init" \
       --epochs "${EPOCHS:-12}" --imgsz 256 --export-hw "160,256" --batch 16 \
       --runs "$here/runs" --name fovea-yolo11n-det-ft256 --out "$models/detector" ${RESUME:+--resume}
     ;;
@@ -147,7 +146,7 @@ case "$what" in
     data="$datadir/obb"
     render_detector_data "$data" "${TRAIN_IMAGES:-200}" "${VAL_IMAGES:-50}" 2027 obb
     cd "$here"
-    "$here/.venv/bin/python" detector/train.py --task obb --data "$data/data.yaml" --init "$init" \
+    "$py" -m detector.train --task obb --data "$data/data.yaml" --init "$init" \
       --epochs "${EPOCHS:-8}" --imgsz 480 --export-hw "288,480" --batch 16 --nbs 16 \
       --runs "$here/runs" --name fovea-yolo11n-obb-text --out "$models/detector" ${RESUME:+--resume}
     ;;
@@ -156,20 +155,20 @@ case "$what" in
     # made with that encoder through tract; 3. the two Set Transformers (paper A.4 settings).
     out="$models/policy"
     "$root/target/release/fovea" dataset crops --out "$datadir/crops" --count "${CROPS:-6000}"
-    cd "$here/policy"
-    "$here/.venv/bin/python" encoder.py --data "$datadir/crops" --epochs "${ENCODER_EPOCHS:-6}" --out "$out"
+    cd "$here"
+    "$py" -m policy.encoder --data "$datadir/crops" --epochs "${ENCODER_EPOCHS:-6}" --out "$out"
     cd "$root"
     for task in tracking text; do
       "$root/target/release/fovea" dataset policy --task "$task" --out "$datadir/policy-$task" \
         --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 --roi-encoder "$out/fovea-mobilenetv3-small-roi96.onnx"
     done
-    cd "$here/policy"
-    "$here/.venv/bin/python" train_policy.py --task tracking --data "$datadir/policy-tracking" \
+    cd "$here"
+    "$py" -m policy.train_policy --task tracking --data "$datadir/policy-tracking" \
       --iters "${TRACKING_ITERS:-3000}" --out "$out"
-    "$here/.venv/bin/python" train_policy.py --task text --data "$datadir/policy-text" \
+    "$py" -m policy.train_policy --task text --data "$datadir/policy-text" \
       --iters "${TEXT_ITERS:-5000}" --out "$out"
     # What the tracking model relies on (held-out top-1 with inputs blanked).
-    "$here/.venv/bin/python" probe.py --data "$datadir/policy-tracking" --model "$out/fovea-policy-tracking.onnx"
+    "$py" -m policy.probe --data "$datadir/policy-tracking" --model "$out/fovea-policy-tracking.onnx"
     ;;
   *)
     echo "usage: train/train.sh detector|detector-p2|detector-256|detector-obb|detector-pets09|policy" >&2

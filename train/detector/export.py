@@ -19,8 +19,7 @@ import numpy as np  # noqa: E402
 import onnxruntime as ort  # noqa: E402
 from ultralytics import YOLO  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from onnx_rewrite import rewrite  # noqa: E402
+from detector.onnx_rewrite import rewrite  # noqa: E402
 
 
 def export(model, h, w, final):

@@ -21,8 +21,7 @@ import ultralytics  # noqa: E402
 from ultralytics import YOLO  # noqa: E402
 from ultralytics.nn.tasks import load_checkpoint  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from export import export  # noqa: E402
+from detector.export import export  # noqa: E402
 
 
 def main() -> int:

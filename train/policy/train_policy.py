@@ -2,9 +2,15 @@
 export it to ONNX and record the parity vectors the Rust test replays through tract.
 
 The paper's settings (A.4): AdamW, learning rate 1e-4 with cosine decay after a 10 % linear
-warm-up, batch 128; 3,000 iterations for tracking, 5,000 for text recognition.
+warm-up, batch 128; 3,000 iterations for tracking, 5,000 for text recognition. Those are the
+most iterations run: the validation loss is measured every `--val-every` iterations, and the
+run stops once it has not improved for `--patience` measurements; the weights of the lowest
+validation loss are the ones exported (`EarlyStopping`).
+
+    python -m policy.train_policy --task tracking --data DIR --iters 3000 --out models/policy
 """
 import argparse
+import copy
 import json
 import math
 import time
@@ -14,7 +20,7 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from model import SetTransformerPolicy
+from policy.model import SetTransformerPolicy
 
 INPUTS = ["roi", "global", "det", "motion", "mask", "cond"]
 
@@ -58,7 +64,29 @@ def loss_and_hits(logits, target, tmask):
     return (ce * tmask).sum() / frames, (hit * tmask).sum() / frames
 
 
-def main():
+class EarlyStopping:
+    """Keeps the best validation loss seen and says when to stop: after `patience`
+    measurements in a row without a lower one (`patience` 0: never)."""
+
+    def __init__(self, patience: int):
+        self.patience = patience
+        self.best = math.inf
+        self.best_iter = None
+        self.since = 0
+
+    def update(self, it: int, val_loss: float) -> bool:
+        """Records the loss of iteration `it`; True when it is the best so far."""
+        if val_loss < self.best:
+            self.best, self.best_iter, self.since = val_loss, it, 0
+            return True
+        self.since += 1
+        return False
+
+    def should_stop(self) -> bool:
+        return self.patience > 0 and self.since >= self.patience
+
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", required=True)
     ap.add_argument("--task", required=True, choices=["tracking", "text"])
@@ -69,7 +97,10 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parity", type=int, default=4, help="test vectors to record")
     ap.add_argument("--no-augment", action="store_true", help="train without the box shift/flip augmentation")
-    args = ap.parse_args()
+    ap.add_argument("--val-every", type=int, default=100, help="iterations between validation losses")
+    ap.add_argument("--patience", type=int, default=6,
+                    help="stop after this many validations without a lower loss (0: run every iteration)")
+    args = ap.parse_args(argv)
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     data, meta = load(Path(args.data))
@@ -117,6 +148,9 @@ def main():
         return tot_l / max(tot_f, 1.0), tot_h / max(tot_f, 1.0)
 
     curve = []
+    stopping = EarlyStopping(args.patience)
+    best_state = copy.deepcopy(model.state_dict())
+    stopped_at = args.iters - 1
     started = time.time()
     model.train()
     for it in range(args.iters):
@@ -128,15 +162,22 @@ def main():
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         sched.step()
-        if it % 100 == 0 or it == args.iters - 1:
+        if it % args.val_every == 0 or it == args.iters - 1:
             vl, vh = validate()
             curve.append({"iter": it, "train_loss": loss.item(), "train_hit": hits.item(),
                           "val_loss": vl, "val_hit": vh, "lr": sched.get_last_lr()[0]})
-            if it % 250 == 0 or it == args.iters - 1:
-                print(f"policy {args.task} iter {it + 1}/{args.iters}: loss {loss.item():.3f} "
-                      f"val loss {vl:.3f} val top-1 in target {vh:.3f} ({time.time() - started:.0f} s)",
-                      flush=True)
+            if stopping.update(it, vl):
+                best_state = copy.deepcopy(model.state_dict())
+            print(f"policy {args.task} iter {it + 1}/{args.iters}: loss {loss.item():.3f} "
+                  f"val loss {vl:.3f} (best {stopping.best:.3f} at {stopping.best_iter + 1}) "
+                  f"val top-1 in target {vh:.3f} ({time.time() - started:.0f} s)", flush=True)
+            if stopping.should_stop():
+                stopped_at = it
+                print(f"policy {args.task}: no lower validation loss in {args.patience} validations; "
+                      f"stopped at iteration {it + 1}, keeping iteration {stopping.best_iter + 1}", flush=True)
+                break
     seconds = time.time() - started
+    model.load_state_dict(best_state)
     vl, vh = validate(subset=False)
 
     # The uniform baseline: what choosing any slot at random would score on the validation set.
@@ -187,7 +228,11 @@ def main():
         ax[1].set_xlabel("iteration")
         ax[1].set_ylabel("top-1 in the target set")
         ax[1].legend()
-        fig.suptitle(f"fovea learned policy ({args.task}), {args.iters} iterations")
+        for a in ax:
+            a.axvline(stopping.best_iter, color="black", linewidth=0.8, linestyle=":",
+                      label="kept (lowest validation loss)")
+        ax[0].legend()
+        fig.suptitle(f"fovea learned policy ({args.task}), {stopped_at + 1} of at most {args.iters} iterations")
         fig.tight_layout()
         fig.savefig(out / f"{name}-loss.png", dpi=90)
     except ImportError:
@@ -201,7 +246,10 @@ def main():
         "inputs": {k: list(v.shape[1:]) for k, v in zip(INPUTS, sample)},
         "output": "logits [1, T_p, N]; padded slots -1e4",
         "data": meta,
-        "training": {"iterations": args.iters, "batch": args.batch, "optimiser": "AdamW (weight decay 0.01)",
+        "training": {"iterations": stopped_at + 1, "max_iterations": args.iters,
+                     "kept_iteration": stopping.best_iter + 1, "early_stopping":
+                     f"validation loss every {args.val_every} iterations, patience {args.patience}",
+                     "batch": args.batch, "optimiser": "AdamW (weight decay 0.01)",
                      "augmentation": "none" if args.no_augment else
                      "boxes mirrored left-right (p 0.5) and shifted by up to 0.3 of the image per sample",
                      "lr": args.lr, "schedule": "10% linear warm-up, cosine decay", "grad_clip": 1.0,
@@ -212,6 +260,7 @@ def main():
         "curve": curve,
     }
     (out / f"{name}.json").write_text(json.dumps(card, indent=2) + "\n")
+    return card
     print(f"policy {args.task}: val loss {vl:.3f}, top-1 in target {vh:.3f} (uniform {chance:.3f}), "
           f"{seconds:.0f} s; wrote {onnx_path} (onnxruntime vs PyTorch {ort_diff:.1e})", flush=True)
 
