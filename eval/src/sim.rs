@@ -1274,8 +1274,11 @@ fn score_text(
     r.text_read = read.len();
     r.text_recall = (!scored.is_empty()).then(|| read.len() as f64 / scored.len() as f64);
     r.char_accuracy = (!scored.is_empty()).then(|| {
-        scored.iter().map(|id| best.get(id).copied().unwrap_or(0.0)).sum::<f64>()
-            / scored.len() as f64
+        // Summed in id order: a HashSet's order changes from run to run, and with it the
+        // last bits of a float sum.
+        let mut ids: Vec<u32> = scored.iter().copied().collect();
+        ids.sort_unstable();
+        ids.iter().map(|id| best.get(id).copied().unwrap_or(0.0)).sum::<f64>() / ids.len() as f64
     });
     r.target_in_roi = frames_with_text as f64 / acquired.len().max(1) as f64;
     Ok(())
