@@ -37,7 +37,8 @@ pub struct InferenceStage {
     /// global features).
     pub features: bool,
     /// With `features`: also the RoIAlign features at this box (sensor pixels), the learned
-    /// policy's conditioning target, in every frame (the planner takes the first frame's).
+    /// policy's conditioning target, in the first frame sent (the one the planner starts
+    /// with).
     pub condition: Option<fovea_perception::BBox>,
     /// Shared state.
     pub shared: Arc<Shared>,
@@ -67,6 +68,8 @@ impl InferenceStage {
         };
         let mut dets = Vec::with_capacity(300);
         let mut warned = false;
+        // The condition features go with the first frame that reaches the policy thread.
+        let mut condition_sent = false;
         while !self.shutdown.is_requested() {
             self.shared.beat(Stage::Inference, monotonic_ns());
             let Some((frame, _skipped)) = ffov.latest(Duration::from_millis(100))? else {
@@ -126,11 +129,12 @@ impl InferenceStage {
                 for (i, d) in dets.iter().enumerate() {
                     roi_align(&map, &d.bbox, &mut global[i * n..(i + 1) * n]);
                 }
-                if let Some(b) = self.condition {
+                if let Some(b) = self.condition.filter(|_| !condition_sent) {
                     condition.resize(n, 0.0);
                     roi_align(&map, &b.scaled(1.0 / sx, 1.0 / sy), &mut condition);
                 }
             }
+            let with_condition = !condition.is_empty();
             match self.results.try_send(DetectedFrame {
                 sequence,
                 driver_sequence,
@@ -138,7 +142,8 @@ impl InferenceStage {
                 global,
                 condition,
             }) {
-                Ok(()) | Err(TrySendError::Full(_)) => {}
+                Ok(()) => condition_sent |= with_condition,
+                Err(TrySendError::Full(_)) => {}
                 Err(TrySendError::Disconnected(_)) => break,
             }
             tracing::trace!(seq = sequence, n = dets.len(), ms = took as f64 / 1e6, "detected");

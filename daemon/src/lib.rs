@@ -502,6 +502,8 @@ pub fn run_with(
         _ => Some(Duration::from_secs_f64(1.0 / streams.fps)),
     };
     let lock_step = matches!(config.driver, DriverConfig::Mock { lock_step: true, .. });
+    // The policy stage runs whenever there is an ROI to plan or a detector to track.
+    let policy_runs = config.streams.mode.plans() || detector.is_some();
     let (plan_tx, plan_rx) = crossbeam_channel::bounded(4);
     let (det_tx, det_rx) = crossbeam_channel::bounded(8);
     let capture = CaptureStage {
@@ -516,7 +518,7 @@ pub fn run_with(
         streams,
         plans: plan_rx,
         frame_period,
-        lock_step: lock_step && (config.streams.mode.plans() || detector.is_some()),
+        lock_step: lock_step && policy_runs,
         health: config.health,
         sequence_base,
         shared: Arc::clone(&shared),
@@ -554,7 +556,6 @@ pub fn run_with(
     let s2 = Arc::clone(&shared);
     // The policy thread plans the ROI and tracks the detections; a baseline without an ROI
     // and without a detector leaves it nothing to do.
-    let policy_runs = config.streams.mode.plans() || detector.is_some();
     shared.set_running(Stage::Policy, policy_runs);
     let policy_thread = if policy_runs {
         Some(

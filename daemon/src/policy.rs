@@ -34,8 +34,8 @@ pub struct DetectedFrame {
     pub detections: Vec<Detection>,
     /// RoIAlign features of each detection (learned policy only; empty otherwise).
     pub global: Vec<f32>,
-    /// RoIAlign features at the policy's condition box (learned policy with a condition
-    /// only; empty otherwise). The planner uses the first frame's.
+    /// RoIAlign features at the policy's condition box (learned policy with a condition, in
+    /// the first frame sent only; empty otherwise). The planner uses the first frame's.
     pub condition: Vec<f32>,
 }
 

@@ -167,6 +167,9 @@ struct Behaviour<'a> {
     mask_v: Vec<f32>,
     samples: Vec<PolicySample>,
     misnamed: usize,
+    /// The step of the last sample (a replan at the same frame uses it: the tokens and
+    /// targets are those of the frame).
+    sampled: Option<(u64, Step)>,
 }
 
 /// One planning step's view of the tracks: the slots' track ids, each slot's windows for the
@@ -220,6 +223,7 @@ impl Behaviour<'_> {
     /// Keeps the sample of frame `seq`, unless it teaches nothing.
     fn sample(&mut self, seq: u64, tracks: &[Track], g: &PlanGeometry) {
         let step = self.step(seq, tracks, g);
+        let step = &self.sampled.insert((seq, step)).1;
         if step.ids.is_empty() {
             return;
         }
@@ -274,7 +278,10 @@ impl Policy for Behaviour<'_> {
     /// otherwise the supervision targets themselves (the teacher).
     fn plan(&mut self, ctx: &PlanContext<'_>, out: &mut Vec<PlannedWindow>) {
         out.clear();
-        let step = self.step(ctx.source_sequence, ctx.tracks, &ctx.geometry);
+        let step = match self.sampled.take() {
+            Some((seq, step)) if seq == ctx.source_sequence => step,
+            _ => self.step(ctx.source_sequence, ctx.tracks, &ctx.geometry),
+        };
         if step.ids.is_empty() {
             return;
         }
@@ -368,6 +375,7 @@ pub fn scene_samples(
         mask_v: Vec::new(),
         samples: Vec::new(),
         misnamed: 0,
+        sampled: None,
     };
     let mut planner = Planner::new(
         behaviour,

@@ -410,15 +410,7 @@ pub fn method_plans(
         method != Method::Oracle,
         learned_run,
     );
-    let learned = if learned_run {
-        models.learned.as_deref_mut().map(|m| LearnedRun {
-            models: m,
-            scene,
-            first_map: &first_map,
-        })
-    } else {
-        None
-    };
+    let learned = LearnedRun::of(method, models, scene, &first_map);
     Some(schedule(spec, method, task, target, &geometry, &saliency, &truth, start, learned))
 }
 
@@ -501,15 +493,7 @@ pub fn run_scene_budget(
                 continue; // nothing to condition on
             }
             let windows = if method.is_foveated() {
-                let learned = if method == Method::Learned {
-                    models.learned.as_deref_mut().map(|m| LearnedRun {
-                        models: m,
-                        scene,
-                        first_map: &first_map,
-                    })
-                } else {
-                    None
-                };
+                let learned = LearnedRun::of(method, models, scene, &first_map);
                 Some(
                     schedule(
                         spec, method, task, target, &geometry, &saliency, &truth, start, learned,
@@ -647,6 +631,22 @@ struct LearnedRun<'a> {
     models: &'a mut LearnedModels,
     scene: &'a Source<'a>,
     first_map: &'a OwnedFeatureMap,
+}
+
+impl<'a> LearnedRun<'a> {
+    /// The learned method's networks and inputs; `None` for another method (or without the
+    /// networks).
+    fn of(
+        method: Method,
+        models: &'a mut Models<'_>,
+        scene: &'a Source<'a>,
+        first_map: &'a OwnedFeatureMap,
+    ) -> Option<Self> {
+        if method != Method::Learned {
+            return None;
+        }
+        models.learned.as_deref_mut().map(|m| Self { models: m, scene, first_map })
+    }
 }
 
 /// The policy of a foveated method (the learned one is built by the caller from its

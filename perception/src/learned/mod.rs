@@ -141,7 +141,7 @@ impl PolicyInputs {
     /// RoIAlign features at the condition box in the first frame; zeros when the caller had
     /// none, so that the box alone conditions).
     pub fn start(&mut self, features: Option<&[f32]>, g: &PlanGeometry) {
-        self.builder = TokenBuilder::new(self.builder.shape());
+        self.builder.forget();
         let image = image_of(g);
         match self.condition {
             Some(b) => {
@@ -239,7 +239,7 @@ impl LearnedPolicy {
 
     /// Forgets every track and restarts the sampler (a new scene or stream).
     pub fn reset(&mut self) {
-        *self.inputs.builder_mut() = TokenBuilder::new(self.net.shape());
+        self.inputs.builder_mut().forget();
         self.rng = match self.decode {
             Decode::Sample { seed } => seed,
             Decode::Argmax => 0,

@@ -128,6 +128,19 @@ impl TokenBuilder {
         }
     }
 
+    /// Forgets every track and the condition (a new stream), keeping the buffers for reuse.
+    pub fn forget(&mut self) {
+        let (spare, queues) = (&mut self.spare_features, &mut self.spare_queues);
+        for (_, mut q) in self.memory.drain() {
+            for f in q.drain(..) {
+                recycle(spare, f);
+            }
+            queues.push(q);
+        }
+        self.cond.fill(0.0);
+        self.anchor = None;
+    }
+
     /// The shapes.
     pub fn shape(&self) -> TokenShape {
         self.shape
