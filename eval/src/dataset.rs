@@ -20,7 +20,9 @@ use fovea_perception::learned::{
 use fovea_perception::planner::CropFn;
 use fovea_perception::policy::{PlanContext, PlanGeometry, PlannedWindow, Policy, Window};
 use fovea_perception::{BBox, Cadence, FrameInput, Planner, RoiInput, Track, TrackerConfig};
-use fovea_scene::{GroundTruth, ObjectClass, PixelRect, Scene, SceneConfig};
+use fovea_scene::{
+    CameraMotion, GroundTruth, ObjectClass, PixelRect, Scene, SceneConfig, SceneKind,
+};
 
 use crate::learned::{
     OwnedFeatureMap, SaliencyFrame, condition_features, detection_features, own_slot, patches_read,
@@ -104,18 +106,51 @@ impl Rng {
 }
 
 /// Scene settings, first frame and budget of training scene `index`.
+///
+/// The scenes are of the kinds the policy meets (the evaluation's and the daemon's mock
+/// sensor's), drawn from the seed, never the evaluation's own seeds:
+/// - tracking: soccer, three in four through the broadcast camera (pans and zooms, objects
+///   leave and enter the view; every scene of `eval/scenes/default.toml`), one in four from the
+///   static camera (the daemon's default mock scene); 12–22 players, 4–8 boards;
+/// - text: three in four drives down a street (4–8 pedestrians, 5–8 signs, as the
+///   evaluation's road scenes), one in four the boards of a soccer match (the daemon's scene).
+///
+/// Until 2026-12-24 every scene was a static-camera soccer match, for both tasks: neither of
+/// the evaluation's kinds (`docs/policy.md`, "Training scenes").
 pub fn scene_of(spec: &PolicyDataSpec, index: u64) -> (SceneConfig, u64, f64) {
     let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(977).wrapping_add(k)));
-    let cfg = SceneConfig {
-        seed: h(1),
-        sensor_width: spec.sensor[0],
-        sensor_height: spec.sensor[1],
-        fps: spec.fps,
-        players: 8 + (h(2) % 13) as u32,
-        referees: 1,
-        ball: true,
-        text_patches: 3 + (h(3) % 6) as u32,
-        ..SceneConfig::default()
+    let road = spec.task == PolicyTask::Text && h(6) % 4 != 0;
+    let camera = if spec.task == PolicyTask::Tracking && h(6) % 4 != 0 {
+        CameraMotion::Broadcast
+    } else {
+        CameraMotion::Static
+    };
+    let cfg = if road {
+        SceneConfig {
+            seed: h(1),
+            sensor_width: spec.sensor[0],
+            sensor_height: spec.sensor[1],
+            fps: spec.fps,
+            kind: SceneKind::Road,
+            camera: CameraMotion::Static,
+            players: 4 + (h(2) % 5) as u32,
+            referees: 0,
+            ball: false,
+            text_patches: 5 + (h(3) % 4) as u32,
+        }
+    } else {
+        SceneConfig {
+            seed: h(1),
+            sensor_width: spec.sensor[0],
+            sensor_height: spec.sensor[1],
+            fps: spec.fps,
+            kind: SceneKind::Soccer,
+            camera,
+            players: 12 + 2 * (h(2) % 6) as u32,
+            referees: 1,
+            ball: true,
+            text_patches: 4 + (h(3) % 5) as u32,
+        }
     };
     let budget = spec.budgets[(h(4) % spec.budgets.len().max(1) as u64) as usize];
     (cfg, h(5) % 20_000, budget)
@@ -411,4 +446,46 @@ pub fn scene_samples(
     let b = planner.into_policy();
     let encoder = b.inputs.into_encoder().ok_or("the encoder went missing")?;
     Ok((SceneSamples { samples: b.samples, misnamed: b.misnamed }, encoder))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(task: PolicyTask) -> PolicyDataSpec {
+        PolicyDataSpec {
+            task,
+            seed: 2029,
+            sensor: [1920, 1080],
+            fps: 30.0,
+            frames: 240,
+            budgets: vec![0.25, 0.125, 0.0625],
+            history: 4,
+            horizon: 16,
+            replan_interval: 8,
+            control_delay: 4,
+            sample_every: 2,
+            explore: 0.25,
+            text_min_height_px: 12.0,
+            max_objects: 25,
+        }
+    }
+
+    #[test]
+    fn training_scenes_are_of_the_kinds_the_policy_meets() {
+        let n = 400;
+        let tracking: Vec<SceneConfig> =
+            (0..n).map(|i| scene_of(&spec(PolicyTask::Tracking), i).0).collect();
+        assert!(tracking.iter().all(|c| c.kind == SceneKind::Soccer && c.ball && c.referees == 1));
+        assert!(tracking.iter().all(|c| (12..=22).contains(&c.players) && c.players % 2 == 0));
+        let broadcast = tracking.iter().filter(|c| c.camera == CameraMotion::Broadcast).count();
+        assert!((270..=330).contains(&broadcast), "{broadcast} of {n} broadcast");
+        let text: Vec<SceneConfig> =
+            (0..n).map(|i| scene_of(&spec(PolicyTask::Text), i).0).collect();
+        let road = text.iter().filter(|c| c.kind == SceneKind::Road).count();
+        assert!((270..=330).contains(&road), "{road} of {n} road");
+        assert!(text.iter().all(|c| c.kind == SceneKind::Soccer || !c.ball));
+        // Drawn from the seed: the same index gives the same scene.
+        assert_eq!(scene_of(&spec(PolicyTask::Text), 7), scene_of(&spec(PolicyTask::Text), 7));
+    }
 }
