@@ -55,11 +55,13 @@ pub struct RunResult {
     pub task: Task,
     /// The tracked object's id (tracking tasks).
     pub target: Option<u32>,
-    /// Mean IoU of the downstream tracker's box with the ground truth over the frames where
-    /// at least half of the target is in view (tracking tasks).
+    /// Mean IoU of the downstream tracker's box with the ground truth over the frames after
+    /// its start (`downstream_start`: the first frame past the control delay, aligned to the
+    /// temporal baseline's full frames) where at least half of the target is in view
+    /// (tracking tasks).
     pub iou: Option<f64>,
-    /// Fraction of frames with the target wholly inside full-resolution pixels (text: with a
-    /// scored word wholly inside them).
+    /// Fraction of frames with the target wholly inside full-resolution pixels, after the
+    /// downstream tracker's start (text: of all frames, with a scored word wholly inside them).
     pub target_in_roi: f64,
     /// Word recall: scored words read exactly (case-insensitive) in some frame, over the
     /// scored words (text task).
@@ -1061,11 +1063,15 @@ struct Group {
 /// group splits, its tracker cloned, at the first frame where their pixels differ.
 fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize {
     let (sw, sh) = ctx.sensor;
-    let Some(first) = ctx.truth.find(0, id) else { return 0 };
     if runs.is_empty() {
         return 0;
     }
     let n_frames = runs.iter().map(|r| r.acquired.len()).min().unwrap_or(0);
+    let step = downstream_step(ctx.spec);
+    let Some(s0) = downstream_start(ctx.truth, id, ctx.sensor, ctx.spec.control_delay, step) else {
+        return 0;
+    };
+    let Some(first) = ctx.truth.find(s0, id) else { return 0 };
     let mut groups = vec![Group {
         tracker: CorrelationTracker::new(SotConfig::default()),
         members: (0..runs.len()).collect(),
@@ -1074,11 +1080,11 @@ fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize
     // Per run: IoU sum, frames scored, frames with the target in full-resolution pixels.
     let mut acc = vec![(0.0f64, 0usize, 0usize); runs.len()];
     let mut px = RegionPixels::default();
-    for n in 0..n_frames {
+    for n in s0..n_frames {
         let gt = ctx.truth.find(n, id);
         let mut next = Vec::with_capacity(groups.len());
         for group in groups {
-            let region = if n == 0 {
+            let region = if n == s0 {
                 group.tracker.init_region(first)
             } else {
                 group.tracker.search_region()
@@ -1106,7 +1112,7 @@ fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize
                 px.fill(ctx, n, a, &region);
                 let whole = whole_image(ctx, n, a, lead.whole);
                 let sources = px.sources(ctx, whole);
-                if n == 0 {
+                if n == s0 {
                     t.init(&sources, first);
                 } else {
                     let step = t.update(&sources);
@@ -1134,9 +1140,49 @@ fn score_tracking(ctx: &Ctx<'_>, runs: &mut [TrackingRun<'_>], id: u32) -> usize
     }
     for (run, (iou_sum, scored, in_roi)) in runs.iter_mut().zip(acc) {
         run.result.iou = (scored > 0).then(|| iou_sum / scored as f64);
-        run.result.target_in_roi = in_roi as f64 / (run.acquired.len() - 1).max(1) as f64;
+        run.result.target_in_roi =
+            in_roi as f64 / run.acquired.len().saturating_sub(s0 + 1).max(1) as f64;
     }
     trackers
+}
+
+/// Frames between the possible starts of the downstream tracker: the least common multiple
+/// of the temporal baseline's periods at the spec's budgets, so that every start frame is a
+/// full frame of the temporal baseline at every budget (and the full-resolution reference,
+/// simulated once for all budgets, starts where every budget's methods start).
+fn downstream_step(spec: &EvalSpec) -> usize {
+    fn gcd(a: u64, b: u64) -> u64 {
+        if b == 0 { a } else { gcd(b, a % b) }
+    }
+    let lcm = spec.budgets.iter().map(|&b| temporal_period(b)).fold(1u64, |acc, p| {
+        let l = acc / gcd(acc, p) * p;
+        // A spec with periods that share no factor (budgets 1/3, 1/5, 1/7 ...) would push the
+        // start out of the run: beyond 64 frames the start is only delay-aligned.
+        if l > 64 { acc } else { l }
+    });
+    lcm as usize
+}
+
+/// The frame at which the downstream tracker of target `id` starts from its true box: the
+/// first multiple of `step` at or after `control_delay` at which at least half of the target
+/// is in view. No earlier: before the first plan can take effect (the control delay) the
+/// foveated methods' ROI is the sensor's default window, which no policy chose, and a template
+/// learnt there from the coarse FFoV is a handicap of the instrument, not of a policy (with
+/// the tracker started at frame 0, the ground-truth oracle, whose ROI holds the target in every
+/// later frame, scored below spatial downsampling at 1/16). `None` when the target is never in
+/// view at such a frame (the target is then not scored).
+pub(crate) fn downstream_start(
+    truth: &Truth,
+    id: u32,
+    (sw, sh): (u32, u32),
+    control_delay: u32,
+    step: usize,
+) -> Option<usize> {
+    let step = step.max(1);
+    let first = (control_delay as usize).div_ceil(step) * step;
+    (first..truth.frames.len().saturating_sub(1))
+        .step_by(step)
+        .find(|&n| truth.find(n, id).is_some_and(|b| visible_fraction(&b, sw, sh) >= 0.5))
 }
 
 /// One reading of one word: what was read and how close it came.
@@ -1372,5 +1418,52 @@ camera = "broadcast"
         // The copies of one acquisition score the same; different acquisitions do not.
         assert_eq!(together[1].result.iou, together[2].result.iou);
         assert_ne!(together[0].result.target_in_roi, together[1].result.target_in_roi);
+    }
+
+    #[test]
+    fn the_downstream_tracker_starts_where_every_method_has_its_own_pixels() {
+        let spec = EvalSpec::parse(SPEC).expect("spec");
+        let scene_spec = &spec.scenes[0];
+        let scene = Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene"));
+        let (sw, sh) = scene.sensor();
+        let n = spec.frames as usize;
+        let truth = Truth::of(&scene, 0, n);
+        let ctx = Ctx { spec: &spec, scene: &scene, truth: &truth, start: 0, sensor: (sw, sh) };
+        let (id, _) = targets_of(Task::Player, scene_spec, &truth, (sw, sh))[0];
+        // After the control delay, on a full frame of the temporal baseline at every budget.
+        assert_eq!(downstream_step(&spec), 8);
+        let mut multi = spec.clone();
+        multi.budgets = vec![0.25, 0.125, 0.0625, 0.03125];
+        assert_eq!(downstream_step(&multi), 32);
+        assert_eq!(downstream_start(&truth, id, (sw, sh), 4, 8), Some(8));
+        assert_eq!(downstream_start(&truth, id, (sw, sh), 0, 8), Some(0));
+        assert_eq!(downstream_start(&truth, id, (sw, sh), 9, 8), Some(16));
+        assert_eq!(downstream_start(&truth, 9999, (sw, sh), 4, 8), None);
+        // An ROI that holds the target from the first commanded frame on gives the tracker
+        // the pixels of a full frame wherever it looks: it scores as full resolution. (With
+        // the tracker started at frame 0, from the default window's coarse FFoV, it did not.)
+        let (g, fw, fh) = foveated_geometry(sw, sh, 0.125);
+        let ffov = WholeField::new(fw, fh, n);
+        let scale = Some(f64::from(fw) / f64::from(sw));
+        let held: Vec<Acquisition> = (0..n)
+            .map(|k| {
+                let w = if k < spec.control_delay as usize {
+                    g.centre()
+                } else {
+                    let (cx, cy) = truth.find(k, id).expect("in view").centre();
+                    g.window_at(cx, cy)
+                };
+                Acquisition { full: false, roi: Some(w), whole_scale: scale }
+            })
+            .collect();
+        let full: Vec<Acquisition> =
+            (0..n).map(|_| Acquisition { full: true, roi: None, whole_scale: None }).collect();
+        let mut runs = vec![run(held, Some(&ffov), id), run(full, None, id)];
+        score_tracking(&ctx, &mut runs, id);
+        let (a, b) = (runs[0].result.iou.expect("scored"), runs[1].result.iou.expect("scored"));
+        assert!(b > 0.5, "full resolution lost the player: {b}");
+        // Equal but for float rounding (the ROI's pixels are rendered for the search region).
+        assert!((a - b).abs() < 1e-4, "ROI on the target {a}, full frames {b}");
+        assert_eq!(runs[0].result.target_in_roi, 1.0);
     }
 }
