@@ -120,3 +120,42 @@ fn eval_scores_every_method_at_every_budget_deterministically() {
     let (again, _) = eval(dir.path(), "b");
     assert_eq!(json["runs"], again["runs"], "a second run gives other numbers");
 }
+
+#[test]
+fn the_learned_decoding_is_chosen_per_task_recorded_and_repeats() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let fetch = Command::new(root.join("scripts/fetch-ocr-models.sh")).status().unwrap();
+    assert!(fetch.success(), "scripts/fetch-ocr-models.sh failed (it needs PyPI)");
+    let scenes = dir.path().join("scenes.toml");
+    std::fs::write(
+        &scenes,
+        "frames = 40\nbudgets = [0.0625]\nmethods = [\"learned\"]\ntasks = [\"text\"]\n\
+         bootstrap = 100\n[[scene]]\nseed = 102\nkind = \"road\"\nplayers = 6\ntext-patches = 12\n",
+    )
+    .unwrap();
+    let eval = |out: &str, decode: &str| -> serde_json::Value {
+        let out = dir.path().join(out);
+        let o = Command::new(bin("fovea"))
+            .current_dir(&root)
+            .args(["eval", "--scenes", scenes.to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .args(["--decode-text", decode])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap()
+    };
+    let (a, b, c) = (eval("a", "sample"), eval("b", "sample"), eval("c", "argmax"));
+    assert_eq!(a["learned_decode"]["text"], "Sample { seed: 1 }");
+    assert_eq!(a["learned_decode"]["tracking"], "Argmax");
+    assert_eq!(c["learned_decode"]["text"], "Argmax");
+    // Sampling is seeded per run: the same numbers twice.
+    assert_eq!(a["runs"], b["runs"]);
+    let o = Command::new(bin("fovea"))
+        .current_dir(&root)
+        .args(["eval", "--scenes", scenes.to_str().unwrap(), "--decode-text", "softly"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("argmax"), "the choices are named");
+}

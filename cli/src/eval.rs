@@ -45,12 +45,15 @@ pub struct LearnedPaths<'a> {
     pub tracking: &'a Path,
     /// Text policy.
     pub text: &'a Path,
+    /// How the tracking and the text policy's logits become windows.
+    pub decode: (Decode, Decode),
 }
 
 struct LearnedBytes {
     encoder: Vec<u8>,
     tracking: Vec<u8>,
     text: Vec<u8>,
+    decode: (Decode, Decode),
 }
 
 impl LearnedBytes {
@@ -63,19 +66,24 @@ impl LearnedBytes {
                 )
             })
         };
-        Ok(Self { encoder: r(p.encoder)?, tracking: r(p.tracking)?, text: r(p.text)? })
+        Ok(Self {
+            encoder: r(p.encoder)?,
+            tracking: r(p.tracking)?,
+            text: r(p.text)?,
+            decode: p.decode,
+        })
     }
 
     fn load(&self) -> anyhow::Result<LearnedModels> {
         // Each policy reads its crops with an encoder of its own (the same network).
-        let policy = |bytes: &[u8], what: &str| -> anyhow::Result<LearnedPolicy> {
+        let policy = |bytes: &[u8], what: &str, decode| -> anyhow::Result<LearnedPolicy> {
             let net = SetTransformerNet::new(bytes, 1).with_context(|| format!("{what} policy"))?;
             let encoder = RoiEncoder::new(&self.encoder, 1).context("ROI encoder")?;
-            Ok(LearnedPolicy::new(net, Decode::Argmax).with_encoder(encoder))
+            Ok(LearnedPolicy::new(net, decode).with_encoder(encoder))
         };
         Ok(LearnedModels {
-            tracking: policy(&self.tracking, "tracking")?,
-            text: policy(&self.text, "text")?,
+            tracking: policy(&self.tracking, "tracking", self.decode.0)?,
+            text: policy(&self.text, "text", self.decode.1)?,
             errors: Vec::new(),
         })
     }
@@ -272,6 +280,10 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
     let json = serde_json::json!({
         "spec": spec,
         "detector": args.detector.display().to_string(),
+        "learned_decode": {
+            "tracking": format!("{:?}", args.learned.decode.0),
+            "text": format!("{:?}", args.learned.decode.1),
+        },
         "downstream": {
             "tracker": "fovea_perception::sot::CorrelationTracker (KCF family, default settings)",
             "text_reader": [args.ocr.0.display().to_string(), args.ocr.1.display().to_string()],

@@ -168,6 +168,13 @@ enum Command {
         /// Learned policy for reading text (ONNX).
         #[arg(long, default_value = "models/policy/fovea-policy-text.onnx")]
         policy_text: PathBuf,
+        /// How the tracking policy's logits become windows: the most likely object per frame,
+        /// or a sample of each frame's softmax (seeded per run, so runs repeat).
+        #[arg(long, value_enum, default_value_t = DecodeArg::Argmax)]
+        decode_tracking: DecodeArg,
+        /// The same for the text policy.
+        #[arg(long, value_enum, default_value_t = DecodeArg::Argmax)]
+        decode_text: DecodeArg,
         /// Worker threads.
         #[arg(long, default_value_t = 2)]
         jobs: usize,
@@ -340,6 +347,24 @@ enum PolicyTaskArg {
     Tracking,
     /// Text reading.
     Text,
+}
+
+/// `fovea eval --decode-tracking / --decode-text`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DecodeArg {
+    /// The most likely object per frame.
+    Argmax,
+    /// A sample of each frame's softmax (seed 1 at the start of every run).
+    Sample,
+}
+
+impl DecodeArg {
+    fn decode(self) -> fovea_perception::learned::Decode {
+        match self {
+            Self::Argmax => fovea_perception::learned::Decode::Argmax,
+            Self::Sample => fovea_perception::learned::Decode::Sample { seed: 1 },
+        }
+    }
 }
 
 /// Offline commands (dataset, track) return before shared memory is opened.
@@ -562,6 +587,8 @@ fn run(args: Args) -> anyhow::Result<()> {
         roi_encoder,
         policy_tracking,
         policy_text,
+        decode_tracking,
+        decode_text,
     } = &args.command
     {
         let a = eval::EvalArgs {
@@ -574,6 +601,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 encoder: roi_encoder,
                 tracking: policy_tracking,
                 text: policy_text,
+                decode: (decode_tracking.decode(), decode_text.decode()),
             },
         };
         return eval::run(&a, &stop);
