@@ -146,6 +146,17 @@ fn the_learned_decoding_is_chosen_per_task_recorded_and_repeats() {
         serde_json::from_slice(&std::fs::read(out.join("results.json")).unwrap()).unwrap()
     };
     let (a, b, c) = (eval("a", "sample"), eval("b", "sample"), eval("c", "argmax"));
+    // Without the flag: the text policy samples, the tracking policy takes the argmax.
+    let o = Command::new(bin("fovea"))
+        .current_dir(&root)
+        .args(["eval", "--scenes", scenes.to_str().unwrap()])
+        .args(["--out", dir.path().join("d").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("d/results.json")).unwrap()).unwrap();
+    assert_eq!(d["runs"], a["runs"]);
     assert_eq!(a["learned_decode"]["text"], "Sample { seed: 1 }");
     assert_eq!(a["learned_decode"]["tracking"], "Argmax");
     assert_eq!(c["learned_decode"]["text"], "Argmax");

@@ -172,8 +172,10 @@ enum Command {
         /// or a sample of each frame's softmax (seeded per run, so runs repeat).
         #[arg(long, value_enum, default_value_t = DecodeArg::Argmax)]
         decode_tracking: DecodeArg,
-        /// The same for the text policy.
-        #[arg(long, value_enum, default_value_t = DecodeArg::Argmax)]
+        /// The same for the text policy. Sampling by default: on the development scenes
+        /// (`eval/scenes/dev.toml`, road) it read more words than the argmax at 1/8 and 1/16
+        /// (`docs/evaluation.md`, issue 14).
+        #[arg(long, value_enum, default_value_t = DecodeArg::Sample)]
         decode_text: DecodeArg,
         /// Worker threads.
         #[arg(long, default_value_t = 2)]
