@@ -77,15 +77,20 @@ pub fn image_scale(spec: &DatasetSpec, index: u64) -> f64 {
     }
 }
 
-/// The scene settings and frame of image `index`.
-pub fn image_scene(spec: &DatasetSpec, index: u64) -> (SceneConfig, u64) {
-    let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(31).wrapping_add(k)));
-    let pick = h(7) % 20;
-    let (kind, camera) = match pick {
+/// The kind of scene a hash draws for the rendered training images (detector images and
+/// encoder crops): broadcast soccer, static soccer and road, 9 : 4 : 7.
+pub fn scene_kind(hash: u64) -> (SceneKind, CameraMotion) {
+    match hash % 20 {
         0..=8 => (SceneKind::Soccer, CameraMotion::Broadcast),
         9..=12 => (SceneKind::Soccer, CameraMotion::Static),
         _ => (SceneKind::Road, CameraMotion::Static),
-    };
+    }
+}
+
+/// The scene settings and frame of image `index`.
+pub fn image_scene(spec: &DatasetSpec, index: u64) -> (SceneConfig, u64) {
+    let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(31).wrapping_add(k)));
+    let (kind, camera) = scene_kind(h(7));
     let cfg = match kind {
         SceneKind::Soccer => SceneConfig {
             seed: h(1),

@@ -13,7 +13,7 @@ use fovea_perception::BBox;
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
 use fovea_perception::learned::{RoiEncoder, crop_resized};
-use fovea_scene::{CameraMotion, ImageMut, ObjectClass, PixelRect, Scene, SceneConfig, SceneKind};
+use fovea_scene::{ImageMut, ObjectClass, PixelRect, Scene, SceneConfig, SceneKind};
 use half::f16;
 
 use crate::npy;
@@ -64,17 +64,16 @@ pub fn crops(
     while labels.len() < count as usize {
         i += 1;
         let h = |k: u64| splitmix(seed ^ splitmix(i.wrapping_mul(131).wrapping_add(k)));
-        // The scene kinds the policy meets (as `fovea dataset policy` draws them): broadcast
-        // soccer, static soccer and road, 9 : 4 : 7 (as the detector's images).
-        let pick = h(8) % 20;
-        let road = pick >= 13;
+        // The scene kinds the policy meets, in the detector images' shares.
+        let (kind, camera) = crate::dataset::scene_kind(h(8));
+        let road = kind == SceneKind::Road;
         let scene = Scene::new(SceneConfig {
             seed: h(1),
             sensor_width: sw,
             sensor_height: sh,
             fps: 30.0,
-            kind: if road { SceneKind::Road } else { SceneKind::Soccer },
-            camera: if pick <= 8 { CameraMotion::Broadcast } else { CameraMotion::Static },
+            kind,
+            camera,
             players: if road { 4 + (h(2) % 5) as u32 } else { 8 + (h(2) % 15) as u32 },
             referees: u32::from(!road),
             ball: !road,

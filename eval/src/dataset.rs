@@ -120,37 +120,18 @@ impl Rng {
 pub fn scene_of(spec: &PolicyDataSpec, index: u64) -> (SceneConfig, u64, f64) {
     let h = |k: u64| splitmix(spec.seed ^ splitmix(index.wrapping_mul(977).wrapping_add(k)));
     let road = spec.task == PolicyTask::Text && h(6) % 4 != 0;
-    let camera = if spec.task == PolicyTask::Tracking && h(6) % 4 != 0 {
-        CameraMotion::Broadcast
-    } else {
-        CameraMotion::Static
-    };
-    let cfg = if road {
-        SceneConfig {
-            seed: h(1),
-            sensor_width: spec.sensor[0],
-            sensor_height: spec.sensor[1],
-            fps: spec.fps,
-            kind: SceneKind::Road,
-            camera: CameraMotion::Static,
-            players: 4 + (h(2) % 5) as u32,
-            referees: 0,
-            ball: false,
-            text_patches: 5 + (h(3) % 4) as u32,
-        }
-    } else {
-        SceneConfig {
-            seed: h(1),
-            sensor_width: spec.sensor[0],
-            sensor_height: spec.sensor[1],
-            fps: spec.fps,
-            kind: SceneKind::Soccer,
-            camera,
-            players: 12 + 2 * (h(2) % 6) as u32,
-            referees: 1,
-            ball: true,
-            text_patches: 4 + (h(3) % 5) as u32,
-        }
+    let broadcast = spec.task == PolicyTask::Tracking && h(6) % 4 != 0;
+    let cfg = SceneConfig {
+        seed: h(1),
+        sensor_width: spec.sensor[0],
+        sensor_height: spec.sensor[1],
+        fps: spec.fps,
+        kind: if road { SceneKind::Road } else { SceneKind::Soccer },
+        camera: if broadcast { CameraMotion::Broadcast } else { CameraMotion::Static },
+        players: if road { 4 + (h(2) % 5) as u32 } else { 12 + 2 * (h(2) % 6) as u32 },
+        referees: u32::from(!road),
+        ball: !road,
+        text_patches: if road { 5 + (h(3) % 4) as u32 } else { 4 + (h(3) % 5) as u32 },
     };
     let budget = spec.budgets[(h(4) % spec.budgets.len().max(1) as u64) as usize];
     (cfg, h(5) % 20_000, budget)

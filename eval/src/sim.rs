@@ -1368,16 +1368,22 @@ camera = "broadcast"
         }
     }
 
-    #[test]
-    fn methods_tracked_in_lock_step_score_as_each_alone() {
+    /// `SPEC`'s scene, its ground truth and its player target.
+    fn player_scene() -> (EvalSpec, Source<'static>, Truth, u32) {
         let spec = EvalSpec::parse(SPEC).expect("spec");
         let scene_spec = &spec.scenes[0];
         let scene = Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene"));
+        let truth = Truth::of(&scene, 0, spec.frames as usize);
+        let (id, _) = targets_of(Task::Player, scene_spec, &truth, scene.sensor())[0];
+        (spec, scene, truth, id)
+    }
+
+    #[test]
+    fn methods_tracked_in_lock_step_score_as_each_alone() {
+        let (spec, scene, truth, id) = player_scene();
         let (sw, sh) = scene.sensor();
         let n = spec.frames as usize;
-        let truth = Truth::of(&scene, 0, n);
         let ctx = Ctx { spec: &spec, scene: &scene, truth: &truth, start: 0, sensor: (sw, sh) };
-        let (id, _) = targets_of(Task::Player, scene_spec, &truth, (sw, sh))[0];
         let (g, fw, fh) = foveated_geometry(sw, sh, 0.125);
         let ffov = WholeField::new(fw, fh, n);
         let scale = Some(f64::from(fw) / f64::from(sw));
@@ -1422,14 +1428,10 @@ camera = "broadcast"
 
     #[test]
     fn the_downstream_tracker_starts_where_every_method_has_its_own_pixels() {
-        let spec = EvalSpec::parse(SPEC).expect("spec");
-        let scene_spec = &spec.scenes[0];
-        let scene = Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene"));
+        let (spec, scene, truth, id) = player_scene();
         let (sw, sh) = scene.sensor();
         let n = spec.frames as usize;
-        let truth = Truth::of(&scene, 0, n);
         let ctx = Ctx { spec: &spec, scene: &scene, truth: &truth, start: 0, sensor: (sw, sh) };
-        let (id, _) = targets_of(Task::Player, scene_spec, &truth, (sw, sh))[0];
         // After the control delay, on a full frame of the temporal baseline at every budget.
         assert_eq!(downstream_step(&spec), 8);
         let mut multi = spec.clone();
