@@ -292,22 +292,24 @@ impl TokenBuilder {
         out.mask.resize(s.max_objects, 0.0);
         out.cond.clone_from(&self.cond);
         out.ids.clear();
-        let first = (frame + 1).saturating_sub(s.history as u64);
+        // A frame's place in the history: `frame` itself is always the newest (T_o - 1), also
+        // at the start of a stream, while fewer than T_o frames exist.
+        let place = |f: u64| -> Option<usize> {
+            let age = usize::try_from(frame.checked_sub(f)?).ok()?;
+            (age < s.history).then(|| s.history - 1 - age)
+        };
         for (slot, t) in self.slots(tracks).into_iter().enumerate() {
             out.ids.push(t.id);
             out.mask[slot] = 1.0;
             for h in t.history() {
-                if h.frame < first || h.frame > frame {
-                    continue;
-                }
-                let ti = (h.frame - first) as usize;
+                let Some(ti) = place(h.frame) else { continue };
                 let o = (slot * s.history + ti) * DET_DIM;
                 out.det[o..o + 4].copy_from_slice(&normalised(&h.bbox, image.0, image.1));
                 out.det[o + 4] = if h.detected { 1.0 } else { 0.0 };
             }
             if let Some(q) = self.memory.get(&t.id) {
-                for f in q.iter().filter(|f| f.frame >= first && f.frame <= frame) {
-                    let ti = (f.frame - first) as usize;
+                for f in q.iter() {
+                    let Some(ti) = place(f.frame) else { continue };
                     if let Some(v) = &f.roi {
                         let o = (slot * s.history + ti) * r1;
                         out.roi[o..o + s.roi_dim].copy_from_slice(v);
@@ -336,6 +338,41 @@ mod tests {
 
     const SHAPE: TokenShape =
         TokenShape { max_objects: 3, history: 4, horizon: 2, roi_dim: 2, global_dim: 3 };
+
+    #[test]
+    fn a_stream_gives_the_same_tokens_whatever_its_first_sequence() {
+        // The daemon's sequences start at a sensor's count, the evaluation's at 0: early in a
+        // stream, with fewer than T_o frames seen, the newest frame is still the last place.
+        let run = |offset: u64| {
+            let mut tracker =
+                Tracker::new(TrackerConfig { min_hits: 1, ..TrackerConfig::default() });
+            let mut b = TokenBuilder::new(SHAPE);
+            let mut batches = Vec::new();
+            for f in 0..6u64 {
+                let dets = vec![Detection::new(
+                    BBox::from_xywh(10.0 + f as f32, 10.0, 10.0, 10.0),
+                    1,
+                    0.9,
+                )];
+                tracker.update(offset + f, &dets);
+                b.observe_detections(offset + f, tracker.tracks(), &dets, &[f as f32, 1.0, 2.0]);
+                b.observe_roi(offset + f, tracker.tracks()[0].id, &[7.0 + f as f32, 8.0]);
+                let mut out = TokenBatch::default();
+                b.build(offset + f, tracker.tracks(), (100.0, 100.0), &mut out);
+                batches.push((out.roi, out.global, out.det, out.motion, out.mask));
+            }
+            batches
+        };
+        let (a, b) = (run(0), run(1_000_000));
+        assert_eq!(a, b);
+        // Frame 0: its features are in the newest place of slot 0, the older places are empty.
+        let (_, global, det, _, _) = &a[0];
+        let g1 = SHAPE.global_dim + 1;
+        assert_eq!(&global[3 * g1..4 * g1], &[0.0, 1.0, 2.0, 1.0]);
+        assert!(global[..3 * g1].iter().all(|v| *v == 0.0));
+        assert!(det[..3 * DET_DIM].iter().all(|v| *v == 0.0));
+        assert_eq!(det[3 * DET_DIM + 4], 1.0, "detected in the newest frame");
+    }
 
     #[test]
     fn tokens_carry_features_boxes_and_masks() {
