@@ -48,7 +48,8 @@ fn check(dir: &Path, conditioned: bool) -> usize {
     assert_eq!(shape, [m, n]);
     assert_eq!(f16_shape(dir, "roi"), [m, n, to, 577]);
     assert_eq!(f16_shape(dir, "global"), [m, n, to, 257]);
-    assert_eq!(f32s(dir, "det").0, [m, n, to, 5]);
+    let (dshape, det) = f32s(dir, "det");
+    assert_eq!(dshape, [m, n, to, 6]);
     assert_eq!(f32s(dir, "motion").0, [m, n, tp, 4]);
     let (cshape, cond) = f32s(dir, "cond");
     assert_eq!(cshape, [m, 261]);
@@ -60,6 +61,7 @@ fn check(dir: &Path, conditioned: bool) -> usize {
     assert_eq!(sshape, [m]);
     assert!(scene.iter().all(|s| *s == 0.0 || *s == 1.0), "{scene:?}");
     let mut supervised = 0;
+    let mut named_samples = 0;
     for s in 0..m {
         let live = &mask[s * n..(s + 1) * n];
         assert!(live.contains(&1.0), "sample {s} has no track");
@@ -71,6 +73,22 @@ fn check(dir: &Path, conditioned: bool) -> usize {
         if !conditioned {
             assert!(cond[s * 261..(s + 1) * 261].iter().all(|v| *v == 0.0));
         }
+        // The named flag (det's sixth value): on one live slot at most, in every frame it has a
+        // box, and only with a condition.
+        let named: Vec<usize> = (0..n)
+            .filter(|i| (0..to).any(|t| det[((s * n + i) * to + t) * 6 + 5] != 0.0))
+            .collect();
+        assert!(named.len() <= 1, "sample {s}: named slots {named:?}");
+        for &i in &named {
+            assert_eq!(live[i], 1.0, "sample {s}: a padding slot named");
+            for t in 0..to {
+                let o = ((s * n + i) * to + t) * 6;
+                let has_box = det[o + 2] > 0.0;
+                assert_eq!(det[o + 5], f32::from(u8::from(has_box)), "sample {s} slot {i} t {t}");
+            }
+            assert!(conditioned, "sample {s}: a slot named without a condition");
+        }
+        named_samples += named.len();
         let mut any = false;
         for k in 0..tp {
             let row = &target[(s * tp + k) * n..(s * tp + k + 1) * n];
@@ -99,6 +117,11 @@ fn check(dir: &Path, conditioned: bool) -> usize {
     let misnamed = meta["misnamed_left_out"].as_u64().expect("meta.json: misnamed_left_out");
     if !conditioned {
         assert_eq!(misnamed, 0);
+    } else {
+        assert!(
+            named_samples * 2 > m,
+            "the target's track named in {named_samples} of {m} samples"
+        );
     }
     supervised
 }

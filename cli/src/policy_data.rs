@@ -12,7 +12,7 @@ use fovea_eval::dataset::{PolicyDataSpec, PolicySample, SceneSamples, scene_samp
 use fovea_perception::BBox;
 use fovea_perception::NmsMode;
 use fovea_perception::detector::{DetectorConfig, FrameFormat, FrameView, YoloDetector};
-use fovea_perception::learned::{RoiEncoder, crop_resized};
+use fovea_perception::learned::{DET_DIM, MOTION_DIM, RoiEncoder, crop_resized};
 use fovea_scene::{ImageMut, ObjectClass, PixelRect, Scene, SceneConfig, SceneKind};
 use half::f16;
 
@@ -264,8 +264,8 @@ pub fn policy(
     };
     save(args.out, "roi.npy", &[m, n, to, r1], &cat16(&|s| &s.tokens.roi))?;
     save(args.out, "global.npy", &[m, n, to, g1], &cat16(&|s| &s.tokens.global))?;
-    save(args.out, "det.npy", &[m, n, to, 5], &cat(&|s| &s.tokens.det))?;
-    save(args.out, "motion.npy", &[m, n, tp, 4], &cat(&|s| &s.tokens.motion))?;
+    save(args.out, "det.npy", &[m, n, to, DET_DIM], &cat(&|s| &s.tokens.det))?;
+    save(args.out, "motion.npy", &[m, n, tp, MOTION_DIM], &cat(&|s| &s.tokens.motion))?;
     save(args.out, "mask.npy", &[m, n], &cat(&|s| &s.tokens.mask))?;
     save(args.out, "cond.npy", &[m, c], &cat(&|s| &s.tokens.cond))?;
     save(args.out, "target.npy", &[m, tp, n], &cat(&|s| &s.target))?;

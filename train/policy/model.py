@@ -2,7 +2,8 @@
 (`docs/policy.md`).
 
 Per object and frame: ROI-encoder features (+ presence flag), RoIAlign global features
-(+ presence flag), the detection box (+ detected flag); per object and planned frame: the
+(+ presence flag), the detection box (+ detected flag, + named flag: 1 on the track the
+conditioning token names, as the tracker follows the target); per object and planned frame: the
 motion-predicted box. Two 1D CNNs (separate weights) aggregate the visual streams over T_o
 frames to 64-d each; two MLPs project the concatenated box streams to 32-d each; each part
 has its own LayerNorm; the 192-d concatenation is projected to 128-d. Box centres also enter
@@ -21,6 +22,9 @@ import torch
 import torch.nn as nn
 
 NEG = -1.0e4
+# Values per history frame of `det`: box (4), detected flag, named flag (1 on the track the
+# conditioning token names: the tracker's identity of the target).
+DET_DIM = 6
 
 
 class TemporalCNN(nn.Module):
@@ -118,7 +122,7 @@ class SetTransformerPolicy(nn.Module):
         super().__init__()
         self.roi_cnn = TemporalCNN(roi_dim + 1)
         self.global_cnn = TemporalCNN(global_dim + 1)
-        self.det_mlp = BoxMLP(history * 5, history)
+        self.det_mlp = BoxMLP(history * DET_DIM, history)
         self.motion_mlp = BoxMLP(horizon * 4, horizon)
         self.ln_roi = nn.LayerNorm(64)
         self.ln_global = nn.LayerNorm(64)
@@ -141,11 +145,12 @@ class SetTransformerPolicy(nn.Module):
         tokens = self.proj(tokens)
         # The conditioning token: an MLP of the target's global features (and the flag), plus
         # its box embedded exactly as an object's detection stream would embed a box standing
-        # still for T_o frames (the same MLP, LayerNorm and slice of the projection), so that
-        # "this object is the target" is a comparison between like embeddings.
+        # still for T_o frames, detected and named (the same MLP, LayerNorm and slice of the
+        # projection), so that "this object is the target" is a comparison between like
+        # embeddings.
         g = self.global_dim
         box, flag = cond[:, g:g + 4], cond[:, g + 4:g + 5]
-        still = torch.cat([box, flag], dim=-1).unsqueeze(1).unsqueeze(1).expand(-1, 1, self.history, -1)
+        still = torch.cat([box, flag, flag], dim=-1).unsqueeze(1).unsqueeze(1).expand(-1, 1, self.history, -1)
         cbox = self.ln_det(self.det_mlp(still))[:, 0]
         det_proj = self.proj.weight[:, 128:160]
         ctok = self.cond(torch.cat([cond[:, :g], flag], dim=-1)) + torch.matmul(cbox, det_proj.t()) * flag

@@ -5,10 +5,11 @@
 
 Runs the ONNX model (onnxruntime) on the validation split that `train_policy.py` holds out
 (the last 10 % of the scenes) and prints, over the supervised frames:
-- top-1-in-target as trained, with the ROI features zeroed, and with the condition box zeroed;
+- top-1-in-target as trained, with the ROI features zeroed, with the condition box zeroed and
+  with the named flag zeroed;
   a part the policy ignores changes nothing when blanked;
-- for a conditioned model, how often the slot whose newest box is the condition box (the
-  track that continues the target) is in the target set, and how often the policy picks it.
+- for a conditioned model, how often the named slot (the track the tracker follows as the
+  target) is in the target set, and how often the policy picks it.
 """
 import argparse
 
@@ -50,17 +51,19 @@ def main():
     def no_cond_box(x):
         x["cond"][0, g:g + 4] = 0.0
 
+    def no_named(x):
+        x["det"][..., 5] = 0.0
+
     chosen = run()
     print(f"{len(idx)} held-out samples, {int(tmask.sum())} supervised frames")
     print(f"top-1 in target: {in_target(chosen):.3f}")
     print(f"  ROI features zeroed: {in_target(run(no_roi)):.3f}")
     if cond[:, -1].any():
         print(f"  condition box zeroed: {in_target(run(no_cond_box)):.3f}")
-        newest = a["det"][idx][:, :, -1, :4]
-        dist = np.abs(newest - cond[:, None, g:g + 4]).sum(-1) + (1.0 - mask) * 1e9
-        named = dist.argmin(-1)
+        print(f"  named flag zeroed: {in_target(run(no_named)):.3f}")
+        named = a["det"][idx][:, :, -1, 5].argmax(-1)
         frames = np.repeat(named[:, None], target.shape[1], 1)
-        print(f"the condition box's track is in the target set: {in_target(frames):.3f}; "
+        print(f"the named track is in the target set: {in_target(frames):.3f}; "
               f"the policy picks it: {float(((chosen == frames) * tmask).sum() / tmask.sum()):.3f}")
 
 

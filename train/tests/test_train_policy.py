@@ -9,7 +9,7 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from policy.model import SetTransformerPolicy
+from policy.model import DET_DIM, SetTransformerPolicy
 from policy.train_policy import INPUTS, EarlyStopping, main
 
 N, T_O, T_P, ROI, GLOBAL = 25, 4, 16, 16, 12
@@ -26,7 +26,7 @@ def write_data(folder, samples=60, scenes=6, seed=0):
     live = mask[:, :, None, None]
     roi = (rng.normal(size=(samples, N, T_O, ROI + 1)) * live).astype(np.float16)
     glob = (rng.normal(size=(samples, N, T_O, GLOBAL + 1)) * live).astype(np.float16)
-    det = (rng.uniform(size=(samples, N, T_O, 5)) * live).astype(np.float32)
+    det = (rng.uniform(size=(samples, N, T_O, DET_DIM)) * live).astype(np.float32)
     motion = (rng.uniform(size=(samples, N, T_P, 4)) * live).astype(np.float32)
     cond = np.zeros((samples, GLOBAL + 5), np.float32)
     target = np.zeros((samples, T_P, N), np.float32)
@@ -101,7 +101,7 @@ def test_the_model_masks_padding_in_pytorch_too():
     mask = torch.zeros(1, N)
     mask[0, :3] = 1.0
     x = [torch.randn(1, N, T_O, ROI + 1), torch.randn(1, N, T_O, GLOBAL + 1),
-         torch.rand(1, N, T_O, 5), torch.rand(1, N, T_P, 4), mask, torch.zeros(1, GLOBAL + 5)]
+         torch.rand(1, N, T_O, DET_DIM), torch.rand(1, N, T_P, 4), mask, torch.zeros(1, GLOBAL + 5)]
     with torch.no_grad():
         logits = model(*x)
     assert logits.shape == (1, T_P, N)

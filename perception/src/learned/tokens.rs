@@ -8,8 +8,10 @@ use crate::geometry::BBox;
 use crate::tracker::Track;
 
 /// Values per frame of a detection box: centre x, centre y, width, height (fractions of the
-/// detector's image) and 1 when detected in that frame (0: gap-filled or absent).
-pub const DET_DIM: usize = 5;
+/// detector's image), 1 when detected in that frame (0: gap-filled or absent), and 1 when the
+/// track is the one the conditioning token names (the tracker's identity of the target, as
+/// [`TokenBuilder::follow_condition`] last found it; 0 without a condition).
+pub const DET_DIM: usize = 6;
 /// Values per frame of a motion-predicted box: centre x, centre y, width, height.
 pub const MOTION_DIM: usize = 4;
 /// Tracks not matched for more than this many frames get no token.
@@ -292,6 +294,7 @@ impl TokenBuilder {
         out.mask.resize(s.max_objects, 0.0);
         out.cond.clone_from(&self.cond);
         out.ids.clear();
+        let named = self.anchor.and_then(|a| a.track).map(|(id, _)| id);
         // A frame's place in the history: `frame` itself is always the newest (T_o - 1), also
         // at the start of a stream, while fewer than T_o frames exist.
         let place = |f: u64| -> Option<usize> {
@@ -306,6 +309,7 @@ impl TokenBuilder {
                 let o = (slot * s.history + ti) * DET_DIM;
                 out.det[o..o + 4].copy_from_slice(&normalised(&h.bbox, image.0, image.1));
                 out.det[o + 4] = if h.detected { 1.0 } else { 0.0 };
+                out.det[o + 5] = if Some(t.id) == named { 1.0 } else { 0.0 };
             }
             if let Some(q) = self.memory.get(&t.id) {
                 for f in q.iter() {
@@ -404,7 +408,7 @@ mod tests {
         assert_eq!(out.roi.iter().filter(|v| **v == 1.0).count(), 1);
         // Detection box of slot 1 at the newest frame, normalised, detected.
         let o = (4 + 3) * DET_DIM;
-        assert_eq!(&out.det[o..o + 5], &[0.6, 0.55, 0.2, 0.1, 1.0]);
+        assert_eq!(&out.det[o..o + 6], &[0.6, 0.55, 0.2, 0.1, 1.0, 0.0], "no condition names it");
         // Padding slot is all zeros; no condition.
         assert!(out.det[2 * 4 * DET_DIM..].iter().all(|v| *v == 0.0));
         assert!(out.cond.iter().all(|v| *v == 0.0));
@@ -445,9 +449,18 @@ mod tests {
         assert_eq!(&out.cond[..3], &[1.0, 2.0, 3.0], "the initial features stay");
         assert!((out.cond[3] - cx / 100.0).abs() < 1e-6, "the box is the track's: {:?}", out.cond);
         assert_eq!(out.cond[7], 1.0);
-        // Unconditioned again: the box no longer moves.
+        // The target's slot says so in every history frame; the other slot never does.
+        let named = |out: &TokenBatch, slot: usize| -> Vec<f32> {
+            (0..SHAPE.history).map(|t| out.det[(slot * SHAPE.history + t) * DET_DIM + 5]).collect()
+        };
+        let own = out.ids.iter().position(|id| Some(*id) == target).unwrap();
+        assert_eq!(named(&out, own), vec![1.0; SHAPE.history]);
+        assert_eq!(named(&out, 1 - own), vec![0.0; SHAPE.history]);
+        // Unconditioned again: the box no longer moves, and no slot is named.
         b.set_condition(None, image);
         assert_eq!(b.follow_condition(tracker.tracks(), image), None);
+        b.build(11, tracker.tracks(), image, &mut out);
+        assert!((0..2).all(|slot| named(&out, slot) == vec![0.0; SHAPE.history]));
     }
 
     #[test]
