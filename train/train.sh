@@ -12,6 +12,8 @@
 #   train/train.sh detector-pets09 # fine-tune it on PETS09-S2L1 frames 1-400 for the footage evaluation
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
 #   SCENES=8 TRACKING_ITERS=300 TEXT_ITERS=300 train/train.sh policy   # a quick smoke run
+#   DETECTOR=models/detector/fovea-yolo11n-det-p2-480x288.onnx MODELS_OUT=/tmp/p2 train/train.sh policy
+#                                  # the policies on another detector's features (default: the committed one)
 #
 # MODELS_OUT=DIR writes the models and cards there instead of models/ (models/detector,
 # models/policy); DATA_DIR=DIR renders the data sets there instead of train/data. A smoke run
@@ -160,7 +162,8 @@ case "$what" in
     cd "$root"
     for task in tracking text; do
       "$root/target/release/fovea" dataset policy --task "$task" --out "$datadir/policy-$task" \
-        --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 --roi-encoder "$out/fovea-mobilenetv3-small-roi96.onnx"
+        --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 --roi-encoder "$out/fovea-mobilenetv3-small-roi96.onnx" \
+        ${DETECTOR:+--detector "$DETECTOR"}
     done
     cd "$here"
     "$py" -m policy.train_policy --task tracking --data "$datadir/policy-tracking" \
