@@ -55,10 +55,20 @@ impl Stream {
     }
 }
 
+/// Multipliers of a lattice point's coordinates in [`lattice`].
+pub(crate) const LATTICE_X: u32 = 0x27d4_eb2d;
+pub(crate) const LATTICE_Y: u32 = 0x1656_67b1;
+
 /// Fast 32-bit integer hash of a 2-D lattice point, for per-pixel texture.
 #[inline]
 pub(crate) fn lattice(seed: u32, x: i32, y: i32) -> u32 {
-    let mut h = seed ^ (x as u32).wrapping_mul(0x27d4_eb2d) ^ (y as u32).wrapping_mul(0x1656_67b1);
+    lattice_finish(seed ^ (x as u32).wrapping_mul(LATTICE_X) ^ (y as u32).wrapping_mul(LATTICE_Y))
+}
+
+/// The mixing half of [`lattice`], for callers that combine the seed and the multiplied
+/// coordinates themselves (a row's part once, a column's once).
+#[inline]
+pub(crate) fn lattice_finish(mut h: u32) -> u32 {
     h = (h ^ (h >> 15)).wrapping_mul(0x2c1b_3c6d);
     h = (h ^ (h >> 12)).wrapping_mul(0x297a_2d39);
     h ^ (h >> 15)

@@ -15,6 +15,9 @@ use crate::scene::{
 };
 use crate::soccer::{FAR_TOUCHLINE, NEAR_TOUCHLINE, STAND_END};
 
+mod fill;
+pub(crate) use fill::{Columns, Fill};
+
 const WORLD_HEIGHT: f32 = IMAGE_HEIGHT;
 
 /// Pixel layout of a rendered image.
@@ -203,17 +206,17 @@ fn markings(ww: f32) -> ([Segment; 9], (f32, f32, f32)) {
     )
 }
 
-struct Background<'a> {
+struct Background {
     seed: u32,
     f: f32,
-    marks: &'a [Segment; 9],
+    marks: [Segment; 9],
     circle: (f32, f32, f32),
 }
 
 /// Per-row state of the background: what depends on `y` only, and a one-cell cache of the
 /// coarse noise lattice (a cell spans many output pixels, so its corners are hashed once).
 struct BackgroundRow<'a> {
-    bg: &'a Background<'a>,
+    bg: &'a Background,
     y: f32,
     crowd_row: i32,
     grain_row: i32,
@@ -230,7 +233,7 @@ struct BackgroundRow<'a> {
 }
 
 impl<'a> BackgroundRow<'a> {
-    fn new(bg: &'a Background<'a>, y: f32) -> Self {
+    fn new(bg: &'a Background, y: f32) -> Self {
         let f = bg.f;
         let mut marks = [0u8; 9];
         let mut n_marks = 0;
@@ -264,7 +267,12 @@ impl<'a> BackgroundRow<'a> {
     fn coarse_noise(&mut self, x: f32) -> f32 {
         let gx = x * (1.0 / COARSE_CELL);
         let ix = floor_i32(gx);
-        let fx = gx - ix as f32;
+        self.coarse_at(ix, gx - ix as f32)
+    }
+
+    /// The coarse noise in lattice cell `ix` of this row, `fx` of the way across it.
+    #[inline]
+    fn coarse_at(&mut self, ix: i32, fx: f32) -> f32 {
         if ix != self.cached_cell {
             let (s, iy) = (self.bg.seed, self.coarse_row);
             self.cached = (
@@ -394,6 +402,16 @@ const GLASS: Rgb = [0.20, 0.26, 0.33];
 /// Length of one building along the street (m).
 const BUILDING_M: f32 = 16.0;
 
+/// The building at distance `z` (m, from the start) on `side` (0 left, 1 right): its height
+/// (m), facade colour and hash.
+#[inline]
+fn building(v: &RoadView, side: u32, z: f32) -> (f32, Rgb, u32) {
+    let seg = (z / BUILDING_M).floor() as i32;
+    let h = lattice(v.seed ^ 0xb17d ^ side, seg, 7);
+    let height = 7.0 + 15.0 * ((h >> 8) & 0xff) as f32 / 255.0;
+    (height, FACADES[(h % FACADES.len() as u32) as usize], h)
+}
+
 /// Per-row state of the street background.
 struct RoadRow {
     v: RoadView,
@@ -420,11 +438,9 @@ impl RoadRow {
         }
     }
 
+    #[inline]
     fn building(&self, side: u32, z: f32) -> (f32, Rgb, u32) {
-        let seg = (z / BUILDING_M).floor() as i32;
-        let h = lattice(self.v.seed ^ 0xb17d ^ side, seg, 7);
-        let height = 7.0 + 15.0 * ((h >> 8) & 0xff) as f32 / 255.0;
-        (height, FACADES[(h % FACADES.len() as u32) as usize], h)
+        building(&self.v, side, z)
     }
 
     fn wall(&self, side: u32, z_rel: f32, y_m: f32, xw_rel: f32) -> Option<Rgb> {
@@ -715,81 +731,59 @@ impl Scene {
         pass: Pass,
         threads: usize,
     ) -> u64 {
-        let k = self.units_per_px();
-        let sx = window.width as f32 / image.width as f32;
-        let sy = window.height as f32 / image.height as f32;
-        // The footprint of an output pixel: its sensor area, widened by the lens's blur (a
-        // real sensor's pixels never see a perfectly sharp image).
-        let f = (sx.max(sy).powi(2) + LENS_BLUR_PX * LENS_BLUR_PX).sqrt() * k;
-        let (marks, circle) = markings(self.image_width());
-        // The pitch background is drawn in world units: image units through the camera.
-        let (x0, y0, zoom) = match state.view {
-            View::Pitch { x0, y0, zoom } => (x0, y0, zoom),
-            View::Road(_) => (0.0, 0.0, 1.0),
-        };
-        let bg = Background { seed: self.seed32(), f: f / zoom, marks: &marks, circle };
-        let mut items: [Option<&Drawable>; MAX_OBJECTS] = [None; MAX_OBJECTS];
-        if pass != Pass::Background {
-            for (slot, d) in items.iter_mut().zip(state.iter()) {
-                *slot = Some(d);
-            }
-        }
-        let frame = FrameSetup {
-            items,
-            view: &state.view,
-            bg,
-            x0,
-            y0,
-            zoom,
-            k,
-            sx,
-            sy,
-            f,
-            wx: window.x as f32,
-            wy: window.y as f32,
-        };
+        let frame = FrameSetup::new(self, state, window, (image.width, image.height), pass);
         let layout = image.layout;
         let (width, height, stride) = (image.width, image.height, image.stride);
-        let bands = threads.clamp(1, MAX_THREADS);
-        if bands == 1 || u64::from(width) * u64::from(height) < PARALLEL_PIXELS {
-            return frame.rows(layout, (width, stride), 0..height, image.data, pass);
-        }
-        // Bands of BAND_ROWS rows dealt out in turn, so that rows full of objects are shared.
-        let mut parts: Vec<Vec<(std::ops::Range<u32>, &mut [u8])>> =
-            (0..bands).map(|_| Vec::new()).collect();
-        let mut rest = &mut image.data[..];
-        let mut oy = 0u32;
-        let mut n = 0usize;
-        while oy < height {
-            let rows = BAND_ROWS.min(height - oy);
-            let len = if oy + rows == height { rest.len() } else { rows as usize * stride };
-            let (band, tail) = rest.split_at_mut(len.min(rest.len()));
-            parts[n % bands].push((oy..oy + rows, band));
-            rest = tail;
-            oy += rows;
-            n += 1;
-        }
-        let frame = &frame;
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = parts
-                .into_iter()
-                .map(|part| {
-                    scope.spawn(move || {
-                        part.into_iter()
-                            .map(|(rows, band)| {
-                                frame.rows(layout, (width, stride), rows, band, pass)
-                            })
-                            .sum::<u64>()
-                    })
-                })
-                .collect();
-            // A band that panicked would have panicked on one thread too: pass it on.
-            handles
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-                .sum()
+        in_bands(image.data, (width, height, stride), threads, |rows, band| {
+            frame.rows(layout, (width, stride), rows, band, pass)
         })
     }
+}
+
+/// Runs `work(rows, band)` over the rows `0..height` of an image (`band` starts at the first
+/// of `rows`, `stride` bytes a row) and sums what it returns: on the calling thread for
+/// images under [`PARALLEL_PIXELS`] or one thread, else in bands of [`BAND_ROWS`] rows dealt
+/// out in turn to up to `threads` threads, so that rows full of objects are shared.
+pub(crate) fn in_bands<F>(
+    data: &mut [u8],
+    (width, height, stride): (u32, u32, usize),
+    threads: usize,
+    work: F,
+) -> u64
+where
+    F: Fn(std::ops::Range<u32>, &mut [u8]) -> u64 + Sync,
+{
+    let bands = threads.clamp(1, MAX_THREADS);
+    if bands == 1 || u64::from(width) * u64::from(height) < PARALLEL_PIXELS {
+        return work(0..height, data);
+    }
+    let mut parts: Vec<Vec<(std::ops::Range<u32>, &mut [u8])>> =
+        (0..bands).map(|_| Vec::new()).collect();
+    let mut rest = &mut data[..];
+    let mut oy = 0u32;
+    let mut n = 0usize;
+    while oy < height {
+        let rows = BAND_ROWS.min(height - oy);
+        let len = if oy + rows == height { rest.len() } else { rows as usize * stride };
+        let (band, tail) = rest.split_at_mut(len.min(rest.len()));
+        parts[n % bands].push((oy..oy + rows, band));
+        rest = tail;
+        oy += rows;
+        n += 1;
+    }
+    let work = &work;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = parts
+            .into_iter()
+            .map(|part| {
+                scope.spawn(move || {
+                    part.into_iter().map(|(rows, band)| work(rows, band)).sum::<u64>()
+                })
+            })
+            .collect();
+        // A band that panicked would have panicked on one thread too: pass it on.
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).sum()
+    })
 }
 
 /// Most threads one render uses.
@@ -879,7 +873,7 @@ pub(crate) enum Pass {
 struct FrameSetup<'a> {
     items: [Option<&'a Drawable>; MAX_OBJECTS],
     view: &'a View,
-    bg: Background<'a>,
+    bg: Background,
     x0: f32,
     y0: f32,
     zoom: f32,
@@ -900,6 +894,50 @@ struct RowSetup<'a> {
 }
 
 impl<'a> FrameSetup<'a> {
+    /// What a render of `window` at `size` computes once: the objects of `state` unless
+    /// `pass` is [`Pass::Background`].
+    fn new(
+        scene: &Scene,
+        state: &'a FrameState,
+        window: PixelRect,
+        (width, height): (u32, u32),
+        pass: Pass,
+    ) -> Self {
+        let k = scene.units_per_px();
+        let sx = window.width as f32 / width as f32;
+        let sy = window.height as f32 / height as f32;
+        // The footprint of an output pixel: its sensor area, widened by the lens's blur (a
+        // real sensor's pixels never see a perfectly sharp image).
+        let f = (sx.max(sy).powi(2) + LENS_BLUR_PX * LENS_BLUR_PX).sqrt() * k;
+        let (marks, circle) = markings(scene.image_width());
+        // The pitch background is drawn in world units: image units through the camera.
+        let (x0, y0, zoom) = match state.view {
+            View::Pitch { x0, y0, zoom } => (x0, y0, zoom),
+            View::Road(_) => (0.0, 0.0, 1.0),
+        };
+        let bg = Background { seed: scene.seed32(), f: f / zoom, marks, circle };
+        let mut items: [Option<&Drawable>; MAX_OBJECTS] = [None; MAX_OBJECTS];
+        if pass != Pass::Background {
+            for (slot, d) in items.iter_mut().zip(state.iter()) {
+                *slot = Some(d);
+            }
+        }
+        FrameSetup {
+            items,
+            view: &state.view,
+            bg,
+            x0,
+            y0,
+            zoom,
+            k,
+            sx,
+            sy,
+            f,
+            wx: window.x as f32,
+            wy: window.y as f32,
+        }
+    }
+
     fn row(&'a self, oy: u32) -> RowSetup<'a> {
         let f = self.f;
         let y = (self.wy + (oy as f32 + 0.5) * self.sy) * self.k;
@@ -932,11 +970,19 @@ impl<'a> FrameSetup<'a> {
     /// The colour of output pixel `ox` of `row`.
     #[inline]
     fn shade(&self, row: &mut RowSetup<'a>, ox: u32) -> Rgb {
-        let (x, y, f) = (self.x_of(ox), row.y, self.f);
-        let mut c = match row.bg {
+        let x = self.x_of(ox);
+        let c = match row.bg {
             RowBackground::Pitch(ref mut r) => r.colour(self.x0 + x / self.zoom),
             RowBackground::Road(ref r) => r.colour(x),
         };
+        self.shade_over(row, ox, c)
+    }
+
+    /// The objects of `row` at output pixel `ox`, drawn over its background colour `c`.
+    #[inline]
+    fn shade_over(&self, row: &RowSetup<'a>, ox: u32, c: Rgb) -> Rgb {
+        let (x, y, f) = (self.x_of(ox), row.y, self.f);
+        let mut c = c;
         for &i in &row.items[..row.n_items] {
             let Some(d) = self.items[i as usize] else { continue };
             if x < d.bounds.0 - f || x > d.bounds.2 + f {

@@ -1,0 +1,837 @@
+//! The background alone, fast: the same bytes as [`Pass::Background`] at a fraction of the
+//! cost, for read-outs that cannot be kept (a camera that pans, zooms or drives) and for the
+//! tiles and requests [`crate::Renderer`] keeps.
+//!
+//! [`Scene::render`] evaluates the whole background function at every pixel. But in a
+//! read-out of the pitch or the street much of it depends on the column alone: the world `x`
+//! of an output column is the same in every row, and so are the mowing stripe's colour, the
+//! board's, the cells of the crowd, grain and patch noise it falls in; on the street, the
+//! building front a column's ray meets, its distance, facade and the windows along it. Those
+//! are computed once per frame into a table, what depends on the row once per row, and each
+//! pixel combines them with the same arithmetic, in the same order, as the per-pixel
+//! function (IEEE-754 operations give the same result wherever they are computed; Rust never
+//! fuses them). Where a pitch marking or the centre circle can reach, the pixel is evaluated
+//! by the per-pixel function itself.
+//!
+//! The tests compare every byte with [`Pass::Background`] over windows, scales, layouts,
+//! scenes and frames.
+
+use super::{
+    ASPHALT, BOARD_BLOCK, BOARDS, BackgroundRow, COARSE_CELL, CROWD, CROWD_CELL, CROWD_MEAN,
+    FAR_TOUCHLINE, FrameSetup, GLASS, GRAIN_CELL, HAZE, ImageMut, LINE_HALF_WIDTH, Layout, MARKING,
+    PAVEMENT, Pass, ROAD_HALF_WIDTH, Rgb, RoadRow, RowBackground, STAND_END, STRIPE_DARK,
+    STRIPE_LIGHT, STRIPE_WIDTH, Spans, WORLD_HEIGHT, building, floor_i32, in_bands, lattice,
+    lattice_signed, mix, periodic_box, strip_coverage,
+};
+use crate::geometry::PixelRect;
+use crate::hash::{LATTICE_X, LATTICE_Y, lattice_finish};
+use crate::road::{CAMERA_HEIGHT, RoadView};
+use crate::scene::{FrameState, Scene, View};
+
+/// What the output columns of a pitch read-out depend on, one entry per column (arrays, so
+/// that a row's loops run over plain slices).
+#[derive(Debug, Default)]
+struct PitchColumns {
+    /// World `x` of the column's sample points.
+    x: Vec<f32>,
+    /// The mowing stripe's colour, red, green and blue.
+    stripe: [Vec<f32>; 3],
+    board: Vec<Rgb>,
+    crowd_col: Vec<i32>,
+    /// The grain cell's column, multiplied as [`lattice`] multiplies it.
+    grain_mul: Vec<u32>,
+    coarse_ix: Vec<i32>,
+    coarse_fx: Vec<f32>,
+    /// The least and greatest `coarse_ix`.
+    coarse_range: (i32, i32),
+}
+
+impl PitchColumns {
+    fn clear(&mut self) {
+        self.x.clear();
+        for s in &mut self.stripe {
+            s.clear();
+        }
+        self.board.clear();
+        self.crowd_col.clear();
+        self.grain_mul.clear();
+        self.coarse_ix.clear();
+        self.coarse_fx.clear();
+    }
+}
+
+/// What one output column of a street read-out depends on.
+#[derive(Debug, Clone, Copy, Default)]
+struct RoadColumn {
+    /// `x` minus the principal point, image units.
+    xr: f32,
+    /// Whether the column's ray meets a building front (at `z_wall`, if before the ground).
+    wall: bool,
+    z_wall: f32,
+    height: f32,
+    facade: Rgb,
+    /// The shop fronts' darker facade.
+    shop: Rgb,
+    /// Glass and window coverage along the street (the factor that depends on `z` only).
+    glass_along: f32,
+    window_along: f32,
+    /// Footprint on the wall, vertical (m).
+    fy: f32,
+    haze: f32,
+}
+
+/// The column tables, kept between calls so that a stream of frames allocates nothing.
+#[derive(Debug, Default)]
+pub(crate) struct Columns {
+    pitch: PitchColumns,
+    road: Vec<RoadColumn>,
+}
+
+/// What [`Scene::fill`] draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Fill {
+    /// The background alone, every pixel ([`Pass::Background`]'s bytes).
+    Background,
+    /// Background and objects, every pixel ([`Pass::Everything`]'s bytes).
+    Everything,
+    /// Only the pixels the objects can reach ([`Pass::Objects`]'s bytes there), over an
+    /// image that holds this frame's background elsewhere.
+    Objects,
+}
+
+impl Scene {
+    /// Draws `state` (see [`Fill`]) of `window` into `image`, which [`Scene::check_request`]
+    /// accepted: the bytes of the matching [`Pass`], on up to `threads` threads. The
+    /// background comes from the column tables; the objects are drawn over its colours, before
+    /// they are rounded to bytes, by the per-pixel function's own code. Returns the pixels
+    /// written.
+    pub(crate) fn fill(
+        &self,
+        state: &FrameState,
+        window: PixelRect,
+        image: &mut ImageMut<'_>,
+        what: Fill,
+        threads: usize,
+        columns: &mut Columns,
+    ) -> u64 {
+        let (width, height, stride) = (image.width, image.height, image.stride);
+        let pass = if what == Fill::Background { Pass::Background } else { Pass::Everything };
+        let frame = FrameSetup::new(self, state, window, (width, height), pass);
+        let layout = image.layout;
+        let tables = match state.view {
+            View::Pitch { .. } => {
+                columns.pitch.make(&frame, width);
+                Tables::Pitch(&columns.pitch)
+            }
+            View::Road(v) => {
+                columns.road.clear();
+                columns.road.extend((0..width).map(|ox| road_column(&v, frame.f, frame.x_of(ox))));
+                Tables::Road(v, &columns.road)
+            }
+        };
+        in_bands(image.data, (width, height, stride), threads, |rows, band| {
+            let mut cells = Cells::default();
+            let mut spans = Spans::default();
+            rows.enumerate()
+                .map(|(i, oy)| {
+                    let line = &mut band[i * stride..];
+                    fill_row(&frame, tables, &mut cells, &mut spans, oy, layout, line, what)
+                })
+                .sum()
+        })
+    }
+}
+
+/// One frame's column tables.
+#[derive(Clone, Copy)]
+enum Tables<'a> {
+    Pitch(&'a PitchColumns),
+    Road(RoadView, &'a [RoadColumn]),
+}
+
+impl PitchColumns {
+    /// The tables of `width` output columns of `frame`.
+    fn make(&mut self, frame: &FrameSetup<'_>, width: u32) {
+        self.clear();
+        let inv_f = 1.0 / frame.bg.f;
+        let seed = frame.bg.seed;
+        for ox in 0..width {
+            let x = frame.x0 + frame.x_of(ox) / frame.zoom;
+            let gx = x * (1.0 / COARSE_CELL);
+            let coarse_ix = floor_i32(gx);
+            self.x.push(x);
+            let c = stripe(x, inv_f);
+            for (s, v) in self.stripe.iter_mut().zip(c) {
+                s.push(v);
+            }
+            let block = floor_i32(x * (1.0 / BOARD_BLOCK));
+            self.board.push(BOARDS[(lattice(seed ^ 0xb0a2, block, 0) % 5) as usize]);
+            self.crowd_col.push(floor_i32(x * (1.0 / CROWD_CELL)));
+            self.grain_mul.push((floor_i32(x * (1.0 / GRAIN_CELL)) as u32).wrapping_mul(LATTICE_X));
+            self.coarse_ix.push(coarse_ix);
+            self.coarse_fx.push(gx - coarse_ix as f32);
+        }
+        self.coarse_range =
+            self.coarse_ix.iter().fold((i32::MAX, i32::MIN), |(lo, hi), &i| (lo.min(i), hi.max(i)));
+    }
+}
+
+/// Colour planes of up to [`CHUNK`] pixels.
+type Planes = [[f32; CHUNK]; 3];
+
+/// Draws output row `oy` (see [`Fill`]) into `out`; returns the pixels written.
+#[allow(clippy::too_many_arguments)]
+fn fill_row(
+    frame: &FrameSetup<'_>,
+    tables: Tables<'_>,
+    cells: &mut Cells,
+    spans: &mut Spans,
+    oy: u32,
+    layout: Layout,
+    out: &mut [u8],
+    what: Fill,
+) -> u64 {
+    let bpp = layout.bytes_per_pixel();
+    let mut row = frame.row(oy);
+    let width = match tables {
+        Tables::Pitch(p) => p.x.len(),
+        Tables::Road(_, cols) => cols.len(),
+    };
+    let objects = what != Fill::Background && row.n_items > 0;
+    if objects {
+        spans.collect(frame, &row, width as u32);
+    }
+    if what == Fill::Objects && !objects {
+        return 0;
+    }
+    let mut bg = match (tables, &row.bg) {
+        (Tables::Pitch(p), RowBackground::Pitch(r)) => RowFill::Pitch(PitchRow::new(r, p, cells)),
+        (Tables::Road(v, _), RowBackground::Road(r)) => {
+            RowFill::Road(Ground::new(&v, r.f, r.ground_z, r.haze))
+        }
+        _ => return 0,
+    };
+    let whole = [(0u32, width as u32)];
+    let ranges: &[(u32, u32)] = if what == Fill::Objects { spans.merged() } else { &whole };
+    let mut rgb: Planes = [[0.0; CHUNK]; 3];
+    let mut written = 0u64;
+    for &(lo, hi) in ranges {
+        let (lo, hi) = (lo as usize, hi as usize);
+        for start in (lo..hi).step_by(CHUNK) {
+            let n = CHUNK.min(hi - start);
+            match (&mut bg, &mut row.bg, tables) {
+                (RowFill::Pitch(st), RowBackground::Pitch(r), Tables::Pitch(p)) => {
+                    st.chunk(r, p, cells, start, n, &mut rgb);
+                }
+                (RowFill::Road(g), RowBackground::Road(r), Tables::Road(v, cols)) => {
+                    road_chunk(r, g, &v, &cols[start..start + n], &mut rgb);
+                }
+                _ => {}
+            }
+            if objects {
+                for &(a, b) in spans.merged() {
+                    let (a, b) = ((a as usize).max(start), (b as usize).min(start + n));
+                    for ox in a..b {
+                        let i = ox - start;
+                        let c = [rgb[0][i], rgb[1][i], rgb[2][i]];
+                        let c = frame.shade_over(&row, ox as u32, c);
+                        (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
+                    }
+                }
+            }
+            store_planes(layout, &rgb, n, &mut out[start * bpp..(start + n) * bpp]);
+            written += n as u64;
+        }
+    }
+    written
+}
+
+/// A row's background state, by world.
+enum RowFill {
+    Pitch(PitchRow),
+    Road(Ground),
+}
+
+/// The mowing stripe's colour at world `x` (as [`super::BackgroundRow::colour`] mixes it).
+#[inline]
+fn stripe(x: f32, inv_f: f32) -> Rgb {
+    let s = x * (1.0 / STRIPE_WIDTH);
+    let fl = floor_i32(s);
+    let fr = s - fl as f32;
+    let dist = fr.min(1.0 - fr) * STRIPE_WIDTH;
+    let (own, other) =
+        if fl & 1 == 0 { (STRIPE_LIGHT, STRIPE_DARK) } else { (STRIPE_DARK, STRIPE_LIGHT) };
+    mix(other, own, (0.5 + dist * inv_f).min(1.0))
+}
+
+/// Output pixels a row's loops take at a time (their arrays live on the stack).
+const CHUNK: usize = 64;
+/// Most coarse-noise cells one row's table holds; wider rows use the per-pixel cache.
+const MAX_CELLS: usize = 128;
+
+/// One row's coarse-noise cells: per cell `(a, b - a, c, d - c)` of its four corners.
+struct Cells {
+    /// The lattice row the table is for, and its first cell.
+    row: i32,
+    first: i32,
+    len: usize,
+    corners: [(f32, f32, f32, f32); MAX_CELLS],
+}
+
+impl Default for Cells {
+    fn default() -> Self {
+        Self { row: i32::MIN, first: 0, len: 0, corners: [(0.0, 0.0, 0.0, 0.0); MAX_CELLS] }
+    }
+}
+
+impl Cells {
+    /// Makes the table hold cells `lo..=hi` of lattice row `iy`; false when they do not fit.
+    fn cover(&mut self, seed: u32, iy: i32, (lo, hi): (i32, i32)) -> bool {
+        let len = (i64::from(hi) - i64::from(lo) + 1).max(0) as usize;
+        if len > MAX_CELLS {
+            return false;
+        }
+        if self.row == iy && self.first == lo && self.len == len {
+            return true;
+        }
+        for (k, slot) in self.corners[..len].iter_mut().enumerate() {
+            let ix = lo + k as i32;
+            let (a, b) = (lattice_signed(seed, ix, iy), lattice_signed(seed, ix + 1, iy));
+            let (c, d) = (lattice_signed(seed, ix, iy + 1), lattice_signed(seed, ix + 1, iy + 1));
+            *slot = (a, b - a, c, d - c);
+        }
+        (self.row, self.first, self.len) = (iy, lo, len);
+        true
+    }
+}
+
+/// `to_u8` of the renderer, inlined into the loops.
+#[inline(always)]
+fn byte(v: f32) -> u8 {
+    (v * 255.0 + 0.5).clamp(0.0, 255.0) as u8
+}
+
+/// Stores `n` pixels of colour planes `rgb` as [`super::store`] would: every plane rounded
+/// to bytes at once (the loops the compiler vectorises), then interleaved.
+#[inline(always)]
+fn store_planes(layout: Layout, rgb: &Planes, n: usize, out: &mut [u8]) {
+    match layout {
+        Layout::Rgb24 => {
+            let mut bytes = [[0u8; CHUNK]; 3];
+            for (plane, b) in rgb.iter().zip(&mut bytes) {
+                for (v, b) in plane.iter().zip(b.iter_mut()) {
+                    *b = byte(*v);
+                }
+            }
+            for (i, px) in out[..n * 3].chunks_exact_mut(3).enumerate() {
+                px[0] = bytes[0][i];
+                px[1] = bytes[1][i];
+                px[2] = bytes[2][i];
+            }
+        }
+        Layout::Grey8 => {
+            let mut bytes = [0u8; CHUNK];
+            for (i, b) in bytes.iter_mut().enumerate() {
+                *b = byte(0.299 * rgb[0][i] + 0.587 * rgb[1][i] + 0.114 * rgb[2][i]);
+            }
+            out[..n].copy_from_slice(&bytes[..n]);
+        }
+    }
+}
+
+/// What one row of the pitch, stand or boards computes once.
+struct PitchRow {
+    kind: PitchKind,
+    /// Grain seed with the row's lattice part.
+    grain_seed: u32,
+    amp: f32,
+    fy: f32,
+    /// Whether the row's coarse cells are in the table.
+    table: bool,
+    /// Column ranges a marking or the centre circle can reach, sorted.
+    lines: [(usize, usize); 10],
+    n_lines: usize,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum PitchKind {
+    Crowd,
+    Boards,
+    Pitch,
+}
+
+impl PitchRow {
+    fn new(r: &BackgroundRow<'_>, cols: &PitchColumns, cells: &mut Cells) -> Self {
+        let bg = r.bg;
+        let kind = if r.y < STAND_END {
+            PitchKind::Crowd
+        } else if r.y < FAR_TOUCHLINE * WORLD_HEIGHT - LINE_HALF_WIDTH - 1.0 {
+            PitchKind::Boards
+        } else {
+            PitchKind::Pitch
+        };
+        let mut st = Self {
+            kind,
+            grain_seed: (bg.seed ^ 0x9a1e) ^ (r.grain_row as u32).wrapping_mul(LATTICE_Y),
+            amp: r.grain_amp,
+            fy: r.coarse_fy,
+            table: false,
+            lines: [(0, 0); 10],
+            n_lines: 0,
+        };
+        if kind != PitchKind::Pitch {
+            return st;
+        }
+        st.table = cells.cover(bg.seed, r.coarse_row, cols.coarse_range);
+        // Where a marking or the circle can reach, the per-pixel function itself. The ranges
+        // are a world unit wider on each side than its own tests, so they hold every pixel
+        // it marks.
+        let reach = LINE_HALF_WIDTH + bg.f;
+        let span = |lo: f32, hi: f32| {
+            (cols.x.partition_point(|&x| x < lo - 1.0), cols.x.partition_point(|&x| x <= hi + 1.0))
+        };
+        for &i in &r.marks[..r.n_marks] {
+            let m = &bg.marks[i as usize];
+            st.lines[st.n_lines] = span(m.ax.min(m.bx) - reach, m.ax.max(m.bx) + reach);
+            st.n_lines += 1;
+        }
+        if r.circle_row {
+            let (cx, _, radius) = bg.circle;
+            st.lines[st.n_lines] = span(cx - radius - reach, cx + radius + reach);
+            st.n_lines += 1;
+        }
+        st.lines[..st.n_lines].sort_unstable();
+        st
+    }
+
+    /// The background of columns `start..start + n` into `rgb`.
+    #[inline(never)]
+    fn chunk(
+        &self,
+        r: &mut BackgroundRow<'_>,
+        cols: &PitchColumns,
+        cells: &Cells,
+        start: usize,
+        n: usize,
+        rgb: &mut Planes,
+    ) {
+        let end = start + n;
+        match self.kind {
+            PitchKind::Crowd => {
+                // Cells are often wider than a pixel: a run of one cell is hashed once.
+                let mut last = (i32::MIN, [0.0f32; 3]);
+                for (i, &col) in cols.crowd_col[start..end].iter().enumerate() {
+                    if col != last.0 {
+                        let h = lattice(r.bg.seed ^ 0x51ab, col, r.crowd_row);
+                        let shade = 0.45 + 0.55 * ((h >> 8) & 0xff) as f32 / 255.0;
+                        let c = CROWD[(h % 6) as usize];
+                        let cell = [c[0] * shade, c[1] * shade, c[2] * shade];
+                        last = (col, mix(CROWD_MEAN, cell, r.crowd_mix));
+                    }
+                    (rgb[0][i], rgb[1][i], rgb[2][i]) = (last.1[0], last.1[1], last.1[2]);
+                }
+                return;
+            }
+            PitchKind::Boards => {
+                for (i, c) in cols.board[start..end].iter().enumerate() {
+                    (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
+                }
+                return;
+            }
+            PitchKind::Pitch => {}
+        }
+        // The coarse noise from the row's cell table, the grain hashed per pixel, both added
+        // to the column's stripe colour.
+        let mut coarse = [0.0f32; CHUNK];
+        let (ix, fx) = (&cols.coarse_ix[start..end], &cols.coarse_fx[start..end]);
+        if self.table {
+            for ((v, &ix), &fx) in coarse.iter_mut().zip(ix).zip(fx) {
+                let (a, ba, c, dc) = cells.corners[(ix - cells.first) as usize];
+                let top = a + ba * fx;
+                let bot = c + dc * fx;
+                *v = 0.035 * (top + (bot - top) * self.fy);
+            }
+        } else {
+            for ((v, &ix), &fx) in coarse.iter_mut().zip(ix).zip(fx) {
+                *v = 0.035 * r.coarse_at(ix, fx);
+            }
+        }
+        let grain_mul = &cols.grain_mul[start..end];
+        let (sr, sg, sb) =
+            (&cols.stripe[0][start..end], &cols.stripe[1][start..end], &cols.stripe[2][start..end]);
+        for i in 0..n {
+            let h = lattice_finish(self.grain_seed ^ grain_mul[i]);
+            let grain = self.amp * ((h >> 8) as f32 * (2.0 / (1u32 << 24) as f32) - 1.0);
+            let v = coarse[i] + grain;
+            rgb[0][i] = sr[i] + v;
+            rgb[1][i] = sg[i] + v;
+            rgb[2][i] = sb[i] + 0.6 * v;
+        }
+        for &(lo, hi) in &self.lines[..self.n_lines] {
+            for ox in lo.max(start)..hi.min(end) {
+                let c = r.colour(cols.x[ox]);
+                let i = ox - start;
+                (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
+            }
+        }
+    }
+}
+
+/// What one street column depends on: the building front its ray meets.
+fn road_column(v: &RoadView, f: f32, x: f32) -> RoadColumn {
+    let xr = x - v.cx;
+    let (side, wall_x) = if xr < 0.0 { (0u32, v.walls.0) } else { (1, v.walls.1) };
+    let xw_rel = wall_x - v.lateral;
+    let mut col = RoadColumn { xr, ..RoadColumn::default() };
+    if xr.abs() > 1e-3 && xr * xw_rel > 0.0 {
+        let z_rel = v.focal * xw_rel / xr;
+        let z = z_rel + v.travelled;
+        let (height, facade, h) = building(v, side, z);
+        let fz = f * z_rel * z_rel / (v.focal * xw_rel.abs().max(0.1));
+        let style = (h >> 16) % 3;
+        let (pitch, width) = [(3.0, 1.5), (2.4, 1.2), (4.0, 2.6)][style as usize];
+        col = RoadColumn {
+            xr,
+            wall: true,
+            z_wall: z_rel,
+            height,
+            facade,
+            shop: [facade[0] * 0.7, facade[1] * 0.7, facade[2] * 0.7],
+            glass_along: periodic_box(z - 0.6, 4.0, 3.0, fz),
+            window_along: periodic_box(z, pitch, width, fz),
+            fy: f * z_rel / v.focal,
+            haze: 1.0 - (-z_rel / 180.0).exp(),
+        };
+    }
+    col
+}
+
+/// The street background of the columns `cols` (one chunk) of row `r` into `rgb`.
+#[inline(never)]
+fn road_chunk(
+    r: &RoadRow,
+    ground: &mut Ground,
+    v: &RoadView,
+    cols: &[RoadColumn],
+    rgb: &mut Planes,
+) {
+    let ground_z = r.ground_z;
+    let below = r.y - v.horizon;
+    for (i, col) in cols.iter().enumerate() {
+        let c = 'pixel: {
+            if col.wall && col.z_wall < ground_z {
+                let y_m = CAMERA_HEIGHT - below * col.z_wall / v.focal;
+                // The per-pixel function's own test, NaN and all.
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                if !(y_m > col.height) {
+                    break 'pixel wall(col, y_m);
+                }
+                if ground_z.is_infinite() {
+                    break 'pixel r.sky;
+                }
+            }
+            if ground_z.is_finite() { ground.colour(v, col.xr) } else { r.sky }
+        };
+        (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
+    }
+}
+
+/// `f32::floor`, inlined: the same value for every input (without SSE4.1, `floor` is a
+/// library call, and the street's periodic patterns take two per pixel).
+#[inline(always)]
+fn floor_exact(v: f32) -> f32 {
+    if v.abs() < 8_388_608.0 {
+        // |v| < 2^23: the truncation is exact; step down below a negative fraction. The
+        // sign is v's (floor(-0.0) is -0.0, floor(-0.5) is -1).
+        let t = v as i32 as f32;
+        (if t > v { t - 1.0 } else { t }).copysign(v)
+    } else {
+        v // an integer already, infinite or NaN
+    }
+}
+
+/// [`periodic_box`] with [`floor_exact`]: the same value for every input.
+#[inline(always)]
+fn periodic(z: f32, period: f32, on: f32, f: f32) -> f32 {
+    let cumulative = |z: f32| {
+        let k = floor_exact(z / period);
+        k * on + (z - k * period).min(on)
+    };
+    if f <= 1e-6 {
+        return if z - floor_exact(z / period) * period < on { 1.0 } else { 0.0 };
+    }
+    if f >= 4.0 * period {
+        return on / period;
+    }
+    ((cumulative(z + 0.5 * f) - cumulative(z - 0.5 * f)) / f).clamp(0.0, 1.0)
+}
+
+/// A building front's colour at height `y_m` (m) in column `col`.
+#[inline]
+fn wall(col: &RoadColumn, y_m: f32) -> Rgb {
+    let mut c = col.facade;
+    if y_m < 3.2 {
+        let glass = col.glass_along * periodic(y_m - 0.3, 10.0, 2.4, col.fy);
+        c = mix(col.shop, GLASS, glass);
+    } else if y_m < col.height - 1.0 {
+        let window = col.window_along * periodic(y_m - 3.8, 3.2, 1.6, col.fy);
+        c = mix(col.facade, GLASS, window);
+    }
+    mix(c, HAZE, col.haze)
+}
+
+/// What the road surface seen in one row depends on.
+struct Ground {
+    z_rel: f32,
+    fx: f32,
+    grain_x: f32,
+    grain_z: f32,
+    centre_along: f32,
+    joints_along: f32,
+    haze: f32,
+    noise_seed: u32,
+    noise_row: i32,
+    noise_ty: f32,
+    cached_cell: i32,
+    cached: (f32, f32, f32, f32),
+}
+
+impl Ground {
+    fn new(v: &RoadView, f: f32, z_rel: f32, haze: f32) -> Self {
+        let z = z_rel + v.travelled;
+        let fx = f * z_rel / v.focal;
+        let fz = f * z_rel * z_rel / (v.focal * CAMERA_HEIGHT);
+        let gz = z * 2.0;
+        let noise_row = floor_i32(gz);
+        Self {
+            z_rel,
+            fx,
+            grain_x: (0.5 / fx.max(0.5)).min(1.0),
+            grain_z: (0.5 / fz.max(0.5)).min(1.0),
+            centre_along: periodic_box(z, 12.0, 3.0, fz),
+            joints_along: 1.0 - 0.25 * periodic_box(z, 0.8, 0.05, fz),
+            haze,
+            noise_seed: v.seed ^ 0xa5f1,
+            noise_row,
+            noise_ty: gz - noise_row as f32,
+            cached_cell: i32::MIN,
+            cached: (0.0, 0.0, 0.0, 0.0),
+        }
+    }
+
+    /// The road's wear noise at `x` (half-metre cells), with the row's cell corners hashed
+    /// once per cell.
+    #[inline]
+    fn noise(&mut self, x: f32) -> f32 {
+        let ix = floor_i32(x);
+        let tx = x - ix as f32;
+        if ix != self.cached_cell {
+            let (s, iy) = (self.noise_seed, self.noise_row);
+            self.cached = (
+                lattice_signed(s, ix, iy),
+                lattice_signed(s, ix + 1, iy),
+                lattice_signed(s, ix, iy + 1),
+                lattice_signed(s, ix + 1, iy + 1),
+            );
+            self.cached_cell = ix;
+        }
+        let (a, b, c, d) = self.cached;
+        let top = a + (b - a) * tx;
+        let bot = c + (d - c) * tx;
+        top + (bot - top) * self.noise_ty
+    }
+
+    #[inline]
+    fn colour(&mut self, v: &RoadView, xr: f32) -> Rgb {
+        let xm = xr * self.z_rel / v.focal + v.lateral;
+        let fx = self.fx;
+        let ax = xm.abs();
+        let c = if ax < ROAD_HALF_WIDTH {
+            let n = self.noise(xm * 2.0);
+            let grain = 0.025 * n * self.grain_x * self.grain_z;
+            let c = [ASPHALT[0] + grain, ASPHALT[1] + grain, ASPHALT[2] + grain];
+            let edge = strip_coverage(ax - (ROAD_HALF_WIDTH - 0.25), 0.08, fx);
+            let centre = strip_coverage(xm, 0.07, fx) * self.centre_along;
+            mix(c, MARKING, edge.max(centre))
+        } else {
+            let kerb = strip_coverage(ax - ROAD_HALF_WIDTH - 0.1, 0.1, fx);
+            let joints = self.joints_along - 0.2 * periodic(xm, 0.8, 0.05, fx);
+            let p = [PAVEMENT[0] * joints, PAVEMENT[1] * joints, PAVEMENT[2] * joints];
+            mix(p, [0.72, 0.72, 0.70], kerb)
+        };
+        mix(c, HAZE, self.haze)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{CameraMotion, SceneConfig, SceneKind};
+
+    fn scenes() -> Vec<Scene> {
+        let soccer = SceneConfig::default();
+        [
+            soccer.clone(),
+            SceneConfig { seed: 1001, camera: CameraMotion::Broadcast, ..soccer.clone() },
+            SceneConfig { seed: 7, camera: CameraMotion::Broadcast, ..soccer.clone() },
+            SceneConfig {
+                seed: 2001,
+                kind: SceneKind::Road,
+                players: 6,
+                text_patches: 5,
+                ..soccer.clone()
+            },
+            SceneConfig { seed: 33, kind: SceneKind::Road, ..soccer.clone() },
+            SceneConfig { sensor_width: 4096, sensor_height: 3072, ..soccer },
+        ]
+        .into_iter()
+        .map(|c| Scene::new(c).unwrap())
+        .collect()
+    }
+
+    /// Renders `window` at `size` both ways, background alone, everything, and objects over
+    /// the background, and requires the same bytes.
+    fn check(
+        scene: &Scene,
+        seq: u64,
+        window: PixelRect,
+        (w, h): (u32, u32),
+        layout: Layout,
+        threads: usize,
+    ) {
+        let state = scene.frame(seq);
+        let bg = FrameState::new(state.view);
+        let stride = w as usize * layout.bytes_per_pixel() + 5;
+        let len = stride * h as usize;
+        fn image(
+            buf: &mut [u8],
+            (w, h, stride): (u32, u32, usize),
+            layout: Layout,
+        ) -> ImageMut<'_> {
+            ImageMut { data: buf, width: w, height: h, stride, layout }
+        }
+        let dims = (w, h, stride);
+        let per_pixel = |st: &FrameState, pass: Pass| {
+            let mut a = vec![0x5au8; len];
+            scene.check_request(window, &image(&mut a, dims, layout)).unwrap();
+            scene.render_pass(st, window, &mut image(&mut a, dims, layout), pass, 1);
+            a
+        };
+        let (background, everything) =
+            (per_pixel(&bg, Pass::Background), per_pixel(&state, Pass::Everything));
+        let mut columns = Columns::default();
+        let mut fill = |st: &FrameState, what: Fill, start: &[u8]| {
+            let mut b = start.to_vec();
+            let n = scene.fill(
+                st,
+                window,
+                &mut image(&mut b, dims, layout),
+                what,
+                threads,
+                &mut columns,
+            );
+            if what != Fill::Objects {
+                assert_eq!(n, u64::from(w) * u64::from(h));
+            }
+            b
+        };
+        let fresh = vec![0x5au8; len];
+        for (what, got, want) in [
+            ("background", fill(&bg, Fill::Background, &fresh), &background),
+            ("everything", fill(&state, Fill::Everything, &fresh), &everything),
+            ("objects", fill(&state, Fill::Objects, &background), &everything),
+        ] {
+            if let Some(i) = want.iter().zip(&got).position(|(x, y)| x != y) {
+                let (row, col) = (i / stride, (i % stride) / layout.bytes_per_pixel());
+                panic!(
+                    "{what}, frame {seq}, {window:?} at {w}x{h} {layout:?}: pixel ({col}, {row}) \
+                     differs: {:?} vs {:?}",
+                    &want[i..i + 3.min(len - i)],
+                    &got[i..i + 3.min(len - i)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_whole_field_at_every_scale_matches_the_per_pixel_background() {
+        for scene in scenes() {
+            let (sw, sh) = (scene.config().sensor_width, scene.config().sensor_height);
+            let all = PixelRect::new(0, 0, sw, sh);
+            for seq in [0u64, 37, 211, 600] {
+                for size in [(480, 270), (679, 382), (240, 135), (960, 540), (97, 61)] {
+                    check(&scene, seq, all, size, Layout::Rgb24, 1);
+                }
+                check(&scene, seq, all, (320, 180), Layout::Grey8, 1);
+            }
+        }
+    }
+
+    #[test]
+    fn random_windows_and_sizes_match_the_per_pixel_background() {
+        let mut state = 0x1234_5678_9abc_def0u64;
+        let mut next = |n: u32| {
+            state = crate::hash::mix64(state.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            (state % u64::from(n)) as u32
+        };
+        for scene in scenes() {
+            let (sw, sh) = (scene.config().sensor_width, scene.config().sensor_height);
+            for _ in 0..40 {
+                let (w, h) = (1 + next(sw / 2), 1 + next(sh / 2));
+                let window = PixelRect::new(next(sw - w + 1), next(sh - h + 1), w, h);
+                // At 1x (an ROI), or scaled down or up.
+                let size = match next(3) {
+                    0 => (w, h),
+                    1 => ((w / (1 + next(8))).max(1), (h / (1 + next(8))).max(1)),
+                    _ => ((w / 4).clamp(1, 300), (h / 2).clamp(1, 200)),
+                };
+                let layout = if next(4) == 0 { Layout::Grey8 } else { Layout::Rgb24 };
+                check(&scene, u64::from(next(900)), window, size, layout, 1);
+            }
+        }
+    }
+
+    #[test]
+    fn the_inlined_floor_is_floor() {
+        let mut vals = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            -8_388_609.0,
+            1e20,
+            -1e20,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            0.999_999_94,
+            -0.999_999_94,
+        ];
+        let mut h = 1u32;
+        for _ in 0..100_000 {
+            h = crate::hash::lattice_finish(h.wrapping_add(0x9e37_79b9));
+            vals.push(f32::from_bits(h));
+            vals.push((h as f32 / u32::MAX as f32 - 0.5) * 2000.0);
+        }
+        for v in vals {
+            let (a, b) = (v.floor(), floor_exact(v));
+            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{v}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn threads_do_not_change_the_bytes() {
+        for scene in scenes() {
+            let (sw, sh) = (scene.config().sensor_width, scene.config().sensor_height);
+            check(&scene, 5, PixelRect::new(0, 0, sw, sh), (1024, 576), Layout::Rgb24, 2);
+        }
+    }
+}
