@@ -292,7 +292,7 @@ impl<'a> BackgroundRow<'a> {
     #[inline]
     fn colour(&mut self, x: f32) -> Rgb {
         let bg = self.bg;
-        let (f, y) = (bg.f, self.y);
+        let y = self.y;
         if y < STAND_END {
             // The crowd: one random colour per cell, fading to its mean when cells get small.
             let h = lattice(bg.seed ^ 0x51ab, floor_i32(x * (1.0 / CROWD_CELL)), self.crowd_row);
@@ -318,6 +318,15 @@ impl<'a> BackgroundRow<'a> {
             * lattice_signed(bg.seed ^ 0x9a1e, floor_i32(x * (1.0 / GRAIN_CELL)), self.grain_row);
         let n = coarse + grain;
         c = [c[0] + n, c[1] + n, c[2] + 0.6 * n];
+        self.lines_over(x, c)
+    }
+
+    /// The pitch markings and the centre circle at `x` of this row, over the grass `c`
+    /// (always inlined: [`Self::colour`] compiles as it did with this code written in it).
+    #[inline(always)]
+    fn lines_over(&self, x: f32, c: Rgb) -> Rgb {
+        let bg = self.bg;
+        let (f, y) = (bg.f, self.y);
         let mut line = 0.0f32;
         let reach = LINE_HALF_WIDTH + f;
         for &i in &self.marks[..self.n_marks] {

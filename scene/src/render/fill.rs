@@ -37,13 +37,16 @@ struct PitchColumns {
     /// The mowing stripe's colour, red, green and blue.
     stripe: [Vec<f32>; 3],
     board: Vec<Rgb>,
-    crowd_col: Vec<i32>,
+    /// The crowd cell's column, multiplied as [`lattice`] multiplies it.
+    crowd_mul: Vec<u32>,
     /// The grain cell's column, multiplied as [`lattice`] multiplies it.
     grain_mul: Vec<u32>,
     coarse_ix: Vec<i32>,
     coarse_fx: Vec<f32>,
     /// The least and greatest `coarse_ix`.
     coarse_range: (i32, i32),
+    /// Runs of columns in one coarse cell: `(first column, end, cell)`, in column order.
+    coarse_runs: Vec<(usize, usize, i32)>,
 }
 
 impl PitchColumns {
@@ -53,10 +56,11 @@ impl PitchColumns {
             s.clear();
         }
         self.board.clear();
-        self.crowd_col.clear();
+        self.crowd_mul.clear();
         self.grain_mul.clear();
         self.coarse_ix.clear();
         self.coarse_fx.clear();
+        self.coarse_runs.clear();
     }
 }
 
@@ -132,10 +136,19 @@ impl Scene {
         in_bands(image.data, (width, height, stride), threads, |rows, band| {
             let mut cells = Cells::default();
             let mut spans = Spans::default();
+            let mut scratch = Scratch::default();
             rows.enumerate()
                 .map(|(i, oy)| {
                     let line = &mut band[i * stride..];
-                    fill_row(&frame, tables, &mut cells, &mut spans, oy, layout, line, what)
+                    fill_row(
+                        &frame,
+                        tables,
+                        (&mut cells, &mut spans, &mut scratch),
+                        oy,
+                        layout,
+                        line,
+                        what,
+                    )
                 })
                 .sum()
         })
@@ -166,26 +179,45 @@ impl PitchColumns {
             }
             let block = floor_i32(x * (1.0 / BOARD_BLOCK));
             self.board.push(BOARDS[(lattice(seed ^ 0xb0a2, block, 0) % 5) as usize]);
-            self.crowd_col.push(floor_i32(x * (1.0 / CROWD_CELL)));
+            self.crowd_mul.push((floor_i32(x * (1.0 / CROWD_CELL)) as u32).wrapping_mul(LATTICE_X));
             self.grain_mul.push((floor_i32(x * (1.0 / GRAIN_CELL)) as u32).wrapping_mul(LATTICE_X));
             self.coarse_ix.push(coarse_ix);
             self.coarse_fx.push(gx - coarse_ix as f32);
         }
         self.coarse_range =
             self.coarse_ix.iter().fold((i32::MAX, i32::MIN), |(lo, hi), &i| (lo.min(i), hi.max(i)));
+        let mut start = 0;
+        for (i, &ix) in self.coarse_ix.iter().enumerate() {
+            if i + 1 == self.coarse_ix.len() || self.coarse_ix[i + 1] != ix {
+                self.coarse_runs.push((start, i + 1, ix));
+                start = i + 1;
+            }
+        }
     }
 }
 
 /// Colour planes of up to [`CHUNK`] pixels.
 type Planes = [[f32; CHUNK]; 3];
 
+/// One thread's working arrays (made once per band, not per row or chunk).
+struct Scratch {
+    rgb: Planes,
+    coarse: [f32; CHUNK],
+    words: [u32; CHUNK],
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self { rgb: [[0.0; CHUNK]; 3], coarse: [0.0; CHUNK], words: [0; CHUNK] }
+    }
+}
+
 /// Draws output row `oy` (see [`Fill`]) into `out`; returns the pixels written.
 #[allow(clippy::too_many_arguments)]
 fn fill_row(
     frame: &FrameSetup<'_>,
     tables: Tables<'_>,
-    cells: &mut Cells,
-    spans: &mut Spans,
+    (cells, spans, scratch): (&mut Cells, &mut Spans, &mut Scratch),
     oy: u32,
     layout: Layout,
     out: &mut [u8],
@@ -213,7 +245,6 @@ fn fill_row(
     };
     let whole = [(0u32, width as u32)];
     let ranges: &[(u32, u32)] = if what == Fill::Objects { spans.merged() } else { &whole };
-    let mut rgb: Planes = [[0.0; CHUNK]; 3];
     let mut written = 0u64;
     for &(lo, hi) in ranges {
         let (lo, hi) = (lo as usize, hi as usize);
@@ -221,14 +252,15 @@ fn fill_row(
             let n = CHUNK.min(hi - start);
             match (&mut bg, &mut row.bg, tables) {
                 (RowFill::Pitch(st), RowBackground::Pitch(r), Tables::Pitch(p)) => {
-                    st.chunk(r, p, cells, start, n, &mut rgb);
+                    st.chunk(r, p, cells, start, n, scratch);
                 }
                 (RowFill::Road(g), RowBackground::Road(r), Tables::Road(v, cols)) => {
-                    road_chunk(r, g, &v, &cols[start..start + n], &mut rgb);
+                    road_chunk(r, g, &v, &cols[start..start + n], &mut scratch.rgb);
                 }
                 _ => {}
             }
             if objects {
+                let rgb = &mut scratch.rgb;
                 for &(a, b) in spans.merged() {
                     let (a, b) = ((a as usize).max(start), (b as usize).min(start + n));
                     for ox in a..b {
@@ -239,7 +271,8 @@ fn fill_row(
                     }
                 }
             }
-            store_planes(layout, &rgb, n, &mut out[start * bpp..(start + n) * bpp]);
+            let out = &mut out[start * bpp..(start + n) * bpp];
+            store_planes(layout, &scratch.rgb, &mut scratch.words, n, out);
             written += n as u64;
         }
     }
@@ -305,36 +338,47 @@ impl Cells {
     }
 }
 
-/// `to_u8` of the renderer, inlined into the loops.
+/// `to_u8` of the renderer, in a form the compiler vectorises (a saturating `as` cast is a
+/// branchy scalar sequence per value): the same byte, in a `u32`, for every input. `max`
+/// makes a NaN 0, as `clamp` then `as u8` does; adding 2^23 rounds the value in [0, 255] to
+/// the nearest integer, which lands in the low mantissa bits, and one is taken off where that
+/// rounded up: the truncation `as u8` makes.
 #[inline(always)]
-fn byte(v: f32) -> u8 {
-    (v * 255.0 + 0.5).clamp(0.0, 255.0) as u8
+fn byte(v: f32) -> u32 {
+    const MAGIC: f32 = 8_388_608.0;
+    // Not `clamp`: it keeps a NaN, which the integer steps below must not see.
+    #[allow(clippy::manual_clamp)]
+    let w = (v * 255.0 + 0.5).max(0.0).min(255.0);
+    let s = w + MAGIC;
+    (s.to_bits() & 0x1ff) - u32::from(s - MAGIC > w)
 }
 
-/// Stores `n` pixels of colour planes `rgb` as [`super::store`] would: every plane rounded
-/// to bytes at once (the loops the compiler vectorises), then interleaved.
+/// Stores `n` pixels of colour planes `rgb` as [`super::store`] would: every pixel's bytes
+/// made at once in a `u32` (loops the compiler vectorises), then written.
 #[inline(always)]
-fn store_planes(layout: Layout, rgb: &Planes, n: usize, out: &mut [u8]) {
+fn store_planes(layout: Layout, rgb: &Planes, words: &mut [u32; CHUNK], n: usize, out: &mut [u8]) {
     match layout {
         Layout::Rgb24 => {
-            let mut bytes = [[0u8; CHUNK]; 3];
-            for (plane, b) in rgb.iter().zip(&mut bytes) {
-                for (v, b) in plane.iter().zip(b.iter_mut()) {
-                    *b = byte(*v);
-                }
+            for (i, w) in words.iter_mut().enumerate() {
+                *w = byte(rgb[0][i]) | byte(rgb[1][i]) << 8 | byte(rgb[2][i]) << 16;
             }
-            for (i, px) in out[..n * 3].chunks_exact_mut(3).enumerate() {
-                px[0] = bytes[0][i];
-                px[1] = bytes[1][i];
-                px[2] = bytes[2][i];
+            // Four bytes a pixel, the fourth overwritten by the next pixel; the last three.
+            let out = &mut out[..n * 3];
+            let last = n.saturating_sub(1);
+            for (i, w) in words[..last].iter().enumerate() {
+                out[i * 3..i * 3 + 4].copy_from_slice(&w.to_le_bytes());
+            }
+            if n > 0 {
+                out[last * 3..last * 3 + 3].copy_from_slice(&words[last].to_le_bytes()[..3]);
             }
         }
         Layout::Grey8 => {
-            let mut bytes = [0u8; CHUNK];
-            for (i, b) in bytes.iter_mut().enumerate() {
-                *b = byte(0.299 * rgb[0][i] + 0.587 * rgb[1][i] + 0.114 * rgb[2][i]);
+            for (i, w) in words.iter_mut().enumerate() {
+                *w = byte(0.299 * rgb[0][i] + 0.587 * rgb[1][i] + 0.114 * rgb[2][i]);
             }
-            out[..n].copy_from_slice(&bytes[..n]);
+            for (o, w) in out[..n].iter_mut().zip(words.iter()) {
+                *o = *w as u8;
+            }
         }
     }
 }
@@ -349,7 +393,7 @@ struct PitchRow {
     /// Whether the row's coarse cells are in the table.
     table: bool,
     /// Column ranges a marking or the centre circle can reach, sorted.
-    lines: [(usize, usize); 10],
+    lines: [(usize, usize); 11],
     n_lines: usize,
 }
 
@@ -376,7 +420,7 @@ impl PitchRow {
             amp: r.grain_amp,
             fy: r.coarse_fy,
             table: false,
-            lines: [(0, 0); 10],
+            lines: [(0, 0); 11],
             n_lines: 0,
         };
         if kind != PitchKind::Pitch {
@@ -396,15 +440,25 @@ impl PitchRow {
             st.n_lines += 1;
         }
         if r.circle_row {
-            let (cx, _, radius) = bg.circle;
-            st.lines[st.n_lines] = span(cx - radius - reach, cx + radius + reach);
-            st.n_lines += 1;
+            // The circle's annulus crosses this row in up to two ranges of |x - cx|; they are
+            // widened by 1 in d² (far beyond its rounding) and by the span's own unit.
+            let (cx, cy, radius) = bg.circle;
+            let (inner, outer) = ((radius - reach).max(0.0), radius + reach);
+            let dy2 = (r.y - cy) * (r.y - cy);
+            let far = outer * outer - dy2 + 1.0;
+            if far >= 0.0 {
+                let far = far.sqrt();
+                let near = (inner * inner - dy2 - 1.0).max(0.0).sqrt();
+                st.lines[st.n_lines] = span(cx - far, cx - near);
+                st.lines[st.n_lines + 1] = span(cx + near, cx + far);
+                st.n_lines += 2;
+            }
         }
         st.lines[..st.n_lines].sort_unstable();
         st
     }
 
-    /// The background of columns `start..start + n` into `rgb`.
+    /// The background of columns `start..start + n` into `scratch.rgb`.
     #[inline(never)]
     fn chunk(
         &self,
@@ -413,22 +467,31 @@ impl PitchRow {
         cells: &Cells,
         start: usize,
         n: usize,
-        rgb: &mut Planes,
+        scratch: &mut Scratch,
     ) {
         let end = start + n;
+        let rgb = &mut scratch.rgb;
         match self.kind {
             PitchKind::Crowd => {
-                // Cells are often wider than a pixel: a run of one cell is hashed once.
-                let mut last = (i32::MIN, [0.0f32; 3]);
-                for (i, &col) in cols.crowd_col[start..end].iter().enumerate() {
-                    if col != last.0 {
-                        let h = lattice(r.bg.seed ^ 0x51ab, col, r.crowd_row);
-                        let shade = 0.45 + 0.55 * ((h >> 8) & 0xff) as f32 / 255.0;
-                        let c = CROWD[(h % 6) as usize];
-                        let cell = [c[0] * shade, c[1] * shade, c[2] * shade];
-                        last = (col, mix(CROWD_MEAN, cell, r.crowd_mix));
+                // One random colour per cell: the hash in a loop the compiler vectorises, the
+                // colour table looked up, then the mix towards the mean.
+                let seed = (r.bg.seed ^ 0x51ab) ^ (r.crowd_row as u32).wrapping_mul(LATTICE_Y);
+                let (hashes, shade) = (&mut scratch.words, &mut scratch.coarse);
+                for ((h, s), &m) in
+                    hashes.iter_mut().zip(shade.iter_mut()).zip(&cols.crowd_mul[start..end])
+                {
+                    *h = lattice_finish(seed ^ m);
+                    *s = 0.45 + 0.55 * ((*h >> 8) & 0xff) as f32 / 255.0;
+                }
+                for (i, h) in hashes[..n].iter().enumerate() {
+                    let c = CROWD[(h % 6) as usize];
+                    (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
+                }
+                let t = r.crowd_mix;
+                for (plane, mean) in rgb.iter_mut().zip(CROWD_MEAN) {
+                    for (v, &s) in plane[..n].iter_mut().zip(&shade[..n]) {
+                        *v = mean + (*v * s - mean) * t;
                     }
-                    (rgb[0][i], rgb[1][i], rgb[2][i]) = (last.1[0], last.1[1], last.1[2]);
                 }
                 return;
             }
@@ -442,14 +505,23 @@ impl PitchRow {
         }
         // The coarse noise from the row's cell table, the grain hashed per pixel, both added
         // to the column's stripe colour.
-        let mut coarse = [0.0f32; CHUNK];
+        let coarse = &mut scratch.coarse;
         let (ix, fx) = (&cols.coarse_ix[start..end], &cols.coarse_fx[start..end]);
         if self.table {
-            for ((v, &ix), &fx) in coarse.iter_mut().zip(ix).zip(fx) {
+            // Run by run of one cell, its corners constant: loops the compiler vectorises.
+            let first = cols.coarse_runs.partition_point(|&(_, e, _)| e <= start);
+            for &(lo, hi, ix) in &cols.coarse_runs[first..] {
+                if lo >= end {
+                    break;
+                }
+                let (lo, hi) = (lo.max(start), hi.min(end));
                 let (a, ba, c, dc) = cells.corners[(ix - cells.first) as usize];
-                let top = a + ba * fx;
-                let bot = c + dc * fx;
-                *v = 0.035 * (top + (bot - top) * self.fy);
+                let fy = self.fy;
+                for (v, &fx) in coarse[lo - start..hi - start].iter_mut().zip(&fx[lo - start..]) {
+                    let top = a + ba * fx;
+                    let bot = c + dc * fx;
+                    *v = 0.035 * (top + (bot - top) * fy);
+                }
             }
         } else {
             for ((v, &ix), &fx) in coarse.iter_mut().zip(ix).zip(fx) {
@@ -467,12 +539,16 @@ impl PitchRow {
             rgb[1][i] = sg[i] + v;
             rgb[2][i] = sb[i] + 0.6 * v;
         }
+        // The markings over the grass, as the per-pixel function draws them. Ranges may
+        // overlap; a pixel drawn twice would have the lines drawn twice, so each is once.
+        let mut done = start;
         for &(lo, hi) in &self.lines[..self.n_lines] {
-            for ox in lo.max(start)..hi.min(end) {
-                let c = r.colour(cols.x[ox]);
+            for ox in lo.max(done)..hi.min(end) {
                 let i = ox - start;
+                let c = r.lines_over(cols.x[ox], [rgb[0][i], rgb[1][i], rgb[2][i]]);
                 (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
             }
+            done = done.max(hi.min(end));
         }
     }
 }
@@ -788,6 +864,21 @@ mod tests {
                 let layout = if next(4) == 0 { Layout::Grey8 } else { Layout::Rgb24 };
                 check(&scene, u64::from(next(900)), window, size, layout, 1);
             }
+        }
+    }
+
+    #[test]
+    fn the_vectorised_byte_is_to_u8() {
+        let mut h = 7u32;
+        let mut vals = vec![0.0f32, -0.0, 1.0, -1.0, 0.5, 254.9 / 255.0, f32::NAN, f32::INFINITY];
+        vals.push(f32::NEG_INFINITY);
+        for _ in 0..200_000 {
+            h = crate::hash::lattice_finish(h.wrapping_add(0x9e37_79b9));
+            vals.push(f32::from_bits(h));
+            vals.push(h as f32 / u32::MAX as f32 * 1.4 - 0.2);
+        }
+        for v in vals {
+            assert_eq!(byte(v), u32::from(super::super::to_u8(v)), "{v}");
         }
     }
 
