@@ -131,7 +131,7 @@ fn learned_policy_plans_on_a_rendered_scene() {
     // The tracking policy on the soccer scene, then the text policy on the road (the text
     // policy's tokens are the last built).
     let source = |i: usize| {
-        Source::Scene(fovea_scene::Scene::new(scene_config(&spec, &spec.scenes[i])).unwrap())
+        Source::Scene(fovea_scene::Scene::new(scene_config(&spec, &spec.scenes[i])).unwrap().into())
     };
     let (soccer, road) = (source(0), source(1));
     let mut results =

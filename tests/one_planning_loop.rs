@@ -45,7 +45,7 @@ type Plan = (u64, Vec<(u64, Window)>);
 /// What the evaluation's simulation plans, and its target.
 fn simulated(spec: &EvalSpec, method: Method) -> (Vec<Plan>, Vec<Window>, u32) {
     let scene_spec = &spec.scenes[0];
-    let scene = Source::Scene(Scene::new(scene_config(spec, scene_spec)).unwrap());
+    let scene = Source::Scene(Scene::new(scene_config(spec, scene_spec)).unwrap().into());
     let cfg = DetectorConfig {
         confidence: spec.confidence,
         nms_iou: 0.5,

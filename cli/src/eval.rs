@@ -233,7 +233,7 @@ pub fn run(args: &EvalArgs<'_>, stop: &AtomicBool) -> anyhow::Result<()> {
                     let source = match &videos[scene] {
                         Some(v) => Source::Video(v),
                         None => match Scene::new(scene_config(&spec, sc)) {
-                            Ok(s) => Source::Scene(s),
+                            Ok(s) => Source::Scene(s.into()),
                             Err(e) => {
                                 crate::common::lock(&errors)
                                     .push(format!("scene {}: {e}", sc.seed));

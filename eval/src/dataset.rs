@@ -336,7 +336,7 @@ pub fn scene_samples(
 ) -> Result<(SceneSamples, RoiEncoder), String> {
     let (cfg, start, budget) = scene_of(spec, index);
     let (sw, sh) = (spec.sensor[0], spec.sensor[1]);
-    let scene = Source::Scene(Scene::new(cfg).map_err(|e| format!("scene {index}: {e}"))?);
+    let scene = Source::Scene(Scene::new(cfg).map_err(|e| format!("scene {index}: {e}"))?.into());
     let n_frames = spec.frames as usize;
     let truth = Truth::of(&scene, start, n_frames);
     let (g, fw, fh) = foveated_geometry(sw, sh, budget);

@@ -300,7 +300,7 @@ mod tests {
 
     #[test]
     fn tracking_targets_the_slot_whose_window_holds_the_target() {
-        let scene = Source::Scene(Scene::new(SceneConfig::default()).unwrap());
+        let scene = Source::Scene(Scene::new(SceneConfig::default()).unwrap().into());
         let truth = Truth::of(&scene, 0, 10);
         let g = truth.frames[0].iter().find(|g| g.class == ObjectClass::Player).unwrap();
         let far = Window { x: 0, y: 0, width: 10, height: 10 };
@@ -356,7 +356,7 @@ mod tests {
     #[test]
     fn text_targets_go_to_unread_patches_once() {
         let scene = Source::Scene(
-            Scene::new(SceneConfig { text_patches: 6, ..SceneConfig::default() }).unwrap(),
+            Scene::new(SceneConfig { text_patches: 6, ..SceneConfig::default() }).unwrap().into(),
         );
         let truth = Truth::of(&scene, 0, 4);
         let (sw, sh) = (1920.0, 1080.0);

@@ -27,5 +27,5 @@ pub use sim::{
     MethodPlans, Models, RunResult, method_plans, progress_steps, replicate_full, run_scene_budget,
     scene_config,
 };
-pub use source::{Source, Video};
+pub use source::{SceneSource, Source, Video};
 pub use spec::{Camera, EvalSpec, Kind, Method, SceneSpec, Task};

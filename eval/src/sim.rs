@@ -1372,7 +1372,8 @@ camera = "broadcast"
     fn player_scene() -> (EvalSpec, Source<'static>, Truth, u32) {
         let spec = EvalSpec::parse(SPEC).expect("spec");
         let scene_spec = &spec.scenes[0];
-        let scene = Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene"));
+        let scene =
+            Source::Scene(Scene::new(scene_config(&spec, scene_spec)).expect("scene").into());
         let truth = Truth::of(&scene, 0, spec.frames as usize);
         let (id, _) = targets_of(Task::Player, scene_spec, &truth, scene.sensor())[0];
         (spec, scene, truth, id)

@@ -7,7 +7,31 @@
 //! averaging, as the replay sensor's FFoV), so a method acquires the same pixels it would get
 //! from the replay sensor.
 
-use fovea_scene::{BoxF, GroundTruth, ImageMut, ObjectClass, PixelRect, Scene};
+use std::cell::RefCell;
+
+use fovea_scene::{BoxF, GroundTruth, ImageMut, ObjectClass, PixelRect, Renderer, Scene};
+
+/// A procedural scene rendered through a [`Renderer`]: the bytes of [`Scene::render`] for
+/// every window, faster for a stream of frames (a still camera's background is kept). One
+/// source belongs to one evaluation run, on one thread.
+#[derive(Debug)]
+pub struct SceneSource {
+    renderer: RefCell<Renderer>,
+}
+
+impl From<Scene> for SceneSource {
+    fn from(scene: Scene) -> Self {
+        Self { renderer: RefCell::new(Renderer::new(scene)) }
+    }
+}
+
+impl SceneSource {
+    /// Sensor size.
+    fn sensor(&self) -> (u32, u32) {
+        let r = self.renderer.borrow();
+        (r.scene().config().sensor_width, r.scene().config().sensor_height)
+    }
+}
 
 /// Recorded footage: RGB frames of one size, and per frame the reference objects (class
 /// `Player` for people), loaded by the caller.
@@ -53,7 +77,7 @@ impl Video {
 #[derive(Debug)]
 pub enum Source<'a> {
     /// Procedural.
-    Scene(Scene),
+    Scene(SceneSource),
     /// Recorded.
     Video(&'a Video),
 }
@@ -62,7 +86,7 @@ impl Source<'_> {
     /// Sensor size.
     pub fn sensor(&self) -> (u32, u32) {
         match self {
-            Source::Scene(s) => (s.config().sensor_width, s.config().sensor_height),
+            Source::Scene(s) => s.sensor(),
             Source::Video(v) => (v.width, v.height),
         }
     }
@@ -72,7 +96,7 @@ impl Source<'_> {
     pub fn render(&self, seq: u64, window: PixelRect, image: &mut ImageMut<'_>) {
         match self {
             Source::Scene(s) => {
-                if s.render(seq, window, image).is_err() {
+                if s.renderer.borrow_mut().render(seq, window, image).is_err() {
                     image.data.fill(0);
                 }
             }
@@ -88,7 +112,7 @@ impl Source<'_> {
     /// What is in frame `seq` (`out` is cleared first).
     pub fn ground_truth(&self, seq: u64, out: &mut Vec<GroundTruth>) {
         match self {
-            Source::Scene(s) => s.ground_truth(seq, out),
+            Source::Scene(s) => s.renderer.borrow().scene().ground_truth(seq, out),
             Source::Video(v) => {
                 out.clear();
                 if let Some(f) = v.index(seq).and_then(|i| v.truth.get(i)) {
