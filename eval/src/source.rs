@@ -16,12 +16,13 @@ use fovea_scene::{BoxF, GroundTruth, ImageMut, ObjectClass, PixelRect, Renderer,
 /// source belongs to one evaluation run, on one thread.
 #[derive(Debug)]
 pub struct SceneSource {
-    renderer: RefCell<Renderer>,
+    /// Boxed: a renderer is large beside the footage variant.
+    renderer: RefCell<Box<Renderer>>,
 }
 
 impl From<Scene> for SceneSource {
     fn from(scene: Scene) -> Self {
-        Self { renderer: RefCell::new(Renderer::new(scene)) }
+        Self { renderer: RefCell::new(Box::new(Renderer::new(scene))) }
     }
 }
 
