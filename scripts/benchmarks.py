@@ -324,8 +324,11 @@ def page(res, prev_ttff):
         rate = min(mp["ffov_fps"] or 0, mp["roi_fps"] or 0)
         rows.append(("200 MP profile: FFoV and ROI published", "≥ 15 fps", f"{rate:.1f} fps",
                      rate >= 15))
-        lost = 1 - rate / mp["sensor_fps"]
-        rows.append(("200 MP profile: sensor frames not published", "< 1 %", f"{100 * lost:.0f} %",
+        # A stats window can see a few more frames than its length allows (rates over a
+        # window of whole frames): a negative loss is none.
+        lost = max(0.0, 1 - rate / mp["sensor_fps"])
+        rows.append(("200 MP profile: sensor frames not published", "< 1 %",
+                     f"{100 * lost:.1f} % ({rate:.1f} of {mp['sensor_fps']:.0f} fps)",
                      lost < 0.01))
     st = [r for r in rd["rows"] if r["scene"] == "soccer, static"]
     if st:
