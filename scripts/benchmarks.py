@@ -11,7 +11,7 @@ each figure's target beside it.
 What it runs, in order (each tool's own output is kept in target/benchmarks/):
   fovea-bench-transport                    transport by frame size (iceoryx2 vs Unix socket)
   cargo bench -p fovea_shm --bench loan    the capture path's own CPU time per frame, by size
-  cargo bench -p fovea_scene --bench render  the scene renderer, Scene::render vs Renderer
+  cargo bench -p fovea_scene --bench render  the scene renderer: per pixel, Scene::render, Renderer
   fovead --config C + fovea stat --json    daemon CPU, RSS, rates, latency, control delay per
                                            configuration (default, low-latency, learned, 200 MP)
   fovea-bench-runtime                      detector and ROI encoder, tract vs onnxruntime;
@@ -437,10 +437,11 @@ def page(res, prev_ttff):
     w("")
     w("`cargo bench -p fovea_scene --bench render -- --frames 20`: the read-outs the mock "
       "sensor makes per frame (the FFoV of the whole field; a full-resolution ROI that moves by "
-      "2 % of the sensor's width a frame) rendered by `Scene::render` (every pixel evaluated: "
-      "the renderer before issue 17), by `Renderer` on one thread and on every core, call by "
-      "call in one run; their bytes are compared. Means include the first frames, which "
-      "build the background.")
+      "2 % of the sensor's width a frame) rendered by `Scene::render_per_pixel` (every pixel "
+      "evaluated: the renderer before issue 17, and the reference), by `Scene::render` (one "
+      "call, from column tables, nothing kept), by `Renderer` on one thread and on every core, "
+      "call by call in one run; their bytes are compared. Means include the first frames, "
+      "which build the background. The speed-up is per-pixel / `Renderer` on every core.")
     w("")
     w(rd["text"])
     w("")

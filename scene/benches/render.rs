@@ -1,9 +1,11 @@
 //! `cargo bench -p fovea_scene --bench render`: the renderer's cost per output pixel, for the
 //! read-outs the daemon's mock sensor makes (the FFoV of the whole field, and an ROI at full
 //! resolution that moves every frame) and those the evaluation makes, on every kind of scene
-//! and on the 200 MP sensor. [`Scene::render`] (every pixel evaluated) and [`Renderer`]
-//! (a still camera's background kept; on one thread and on all cores) render the same frames, alternating call by call in
-//! one run, and their bytes are compared. Prints one table of medians and means.
+//! and on the 200 MP sensor. [`Scene::render_per_pixel`] (every pixel evaluated: the
+//! renderer before issue 17, and the reference), [`Scene::render`] (one call, from column
+//! tables) and [`Renderer`] (a still camera's background kept; on one thread and on all
+//! cores) render the same frames, alternating call by call in one run, and their bytes are
+//! compared. Prints one table of medians and means.
 //!
 //! ```sh
 //! cargo bench -p fovea_scene --bench render -- --frames 30 [--only '200 MP']
@@ -36,6 +38,7 @@ fn mean(v: &[f64]) -> f64 {
 #[derive(Default)]
 struct Times {
     scene: Vec<f64>,
+    single: Vec<f64>,
     renderer: Vec<f64>,
     threaded: Vec<f64>,
 }
@@ -96,12 +99,13 @@ fn main() {
     ];
     let threads = std::thread::available_parallelism().map_or(1, usize::from);
     println!(
-        "| scene | read-out | output pixels | Scene::render median ms | Renderer median ms | \
+        "| scene | read-out | output pixels | per pixel (Scene::render_per_pixel) median ms | \
+         Scene::render (one call, column tables) median ms | Renderer median ms | \
          Renderer mean ms | Renderer, {threads} threads, median ms | mean ms | ns / pixel \
          (render → Renderer, {threads} threads, medians) | Mpixel/s ({threads} threads, mean) | \
          speed-up ({threads} threads, medians) |"
     );
-    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    println!("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
     for case in cases.iter().filter(|c| c.name.contains(only.as_str())) {
         let scene = Scene::new(case.config.clone()).unwrap();
         let mut renderer = Renderer::new(scene.clone());
@@ -128,8 +132,14 @@ fn main() {
                 a.resize(len, 0);
                 b.resize(len, 0);
                 let start = Instant::now();
-                scene.render(seq, window, &mut ImageMut::rgb24(&mut a[..len], w, h)).unwrap();
+                scene
+                    .render_per_pixel(seq, window, &mut ImageMut::rgb24(&mut a[..len], w, h))
+                    .unwrap();
                 times.scene.push(start.elapsed().as_secs_f64());
+                let start = Instant::now();
+                scene.render(seq, window, &mut ImageMut::rgb24(&mut b[..len], w, h)).unwrap();
+                times.single.push(start.elapsed().as_secs_f64());
+                assert!(a[..len] == b[..len], "{}: frame {seq} {window:?} differs", case.name);
                 let start = Instant::now();
                 renderer.render(seq, window, &mut ImageMut::rgb24(&mut b[..len], w, h)).unwrap();
                 times.renderer.push(start.elapsed().as_secs_f64());
@@ -145,13 +155,15 @@ fn main() {
         {
             let px = f64::from(w) * f64::from(h);
             let ms = median(&mut t.scene);
+            let single = median(&mut t.single);
             let (mr, mean_r) = (median(&mut t.renderer), mean(&t.renderer));
             let (mt, mean_t) = (median(&mut t.threaded), mean(&t.threaded));
             println!(
-                "| {} | {what} {w}x{h} | {px:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | \
+                "| {} | {what} {w}x{h} | {px:.0} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | \
                  {:.1} → {:.2} | {:.0} | {:.1}x |",
                 case.name,
                 ms * 1e3,
+                single * 1e3,
                 mr * 1e3,
                 mean_r * 1e3,
                 mt * 1e3,

@@ -1,15 +1,14 @@
 //! [`Renderer`]: a scene's frames, one after another, with the still camera's background
 //! drawn once.
 //!
-//! [`Scene::render`] evaluates the whole scene at every output pixel: about 40 ns a pixel on
-//! one core, so a 200 MP mock sensor cannot stream. But with a still camera the background
-//! (crowd, boards, pitch and markings) is the same in every frame, and the objects cover a
-//! small part of the image. The renderer keeps the background's bytes and, per frame, copies
-//! them and draws only the pixels an object's bounds can reach, with the same arithmetic as
-//! [`Scene::render`]: the bytes are identical (`tests/pinned_frames.rs` and the tests below
-//! compare every one). What it draws — a moving camera's whole frame, a new tile or request,
-//! the objects — comes from column tables (`render/fill.rs`), about 5–10× faster a pixel than
-//! the per-pixel function on the pitch and 2.5× on the street.
+//! [`Scene::render_per_pixel`] evaluates the whole scene at every output pixel: about 40 ns a
+//! pixel on one core, so a 200 MP mock sensor cannot stream. [`Scene::render`] takes what
+//! depends on the column or the row alone from tables (`render/fill.rs`): 2.5–6× faster a
+//! pixel. But with a still camera the background (crowd, boards, pitch and markings) is the
+//! same in every frame, and the objects cover a small part of the image. The renderer keeps
+//! the background's bytes and, per frame, copies them and draws only the pixels an object's
+//! bounds can reach, from the same tables: the bytes are identical (`tests/pinned_frames.rs`
+//! and the tests below compare every one).
 //!
 //! Two stores, both valid for one camera position only (a camera that moves empties them):
 //! - **requests**: the background of one exact request (window, output size, layout), for
@@ -80,7 +79,7 @@ pub struct RenderCounts {
 }
 
 /// Renders frames of one [`Scene`], reusing the background while the camera stands still.
-/// Gives the same bytes as [`Scene::render`] for every call.
+/// Gives the same bytes as [`Scene::render`] (and the per-pixel reference) for every call.
 #[derive(Debug)]
 pub struct Renderer {
     scene: Scene,
@@ -385,7 +384,7 @@ mod tests {
         }
     }
 
-    /// Renders `calls` through one renderer and through `Scene::render`, byte for byte.
+    /// Renders `calls` through one renderer and through the per-pixel reference, byte for byte.
     fn same_bytes(config: SceneConfig, calls: &[(u64, PixelRect, u32, u32, Layout)]) -> Renderer {
         same_bytes_on(config, calls, 1)
     }
@@ -400,7 +399,7 @@ mod tests {
         for (n, &(seq, win, w, h, layout)) in calls.iter().enumerate() {
             let len = (w * h) as usize * layout.bytes_per_pixel();
             let (mut a, mut b) = (vec![0x5au8; len], vec![0xa5u8; len]);
-            scene.render(seq, win, &mut image_of(&mut a, w, h, layout)).unwrap();
+            scene.render_per_pixel(seq, win, &mut image_of(&mut a, w, h, layout)).unwrap();
             r.render(seq, win, &mut image_of(&mut b, w, h, layout)).unwrap();
             if let Some(i) = a.iter().zip(&b).position(|(x, y)| x != y) {
                 panic!("call {n} (frame {seq}, {win:?} at {w}x{h} {layout:?}): byte {i} differs");
@@ -448,7 +447,9 @@ mod tests {
         for &(seq, win, w, h, layout) in calls.iter().filter(|c| c.3 == 270) {
             r.render(seq + 100, win, &mut image_of(&mut buf, w, h, layout)).unwrap();
             let mut expect = vec![0u8; buf.len()];
-            scene.render(seq + 100, win, &mut image_of(&mut expect, w, h, layout)).unwrap();
+            scene
+                .render_per_pixel(seq + 100, win, &mut image_of(&mut expect, w, h, layout))
+                .unwrap();
             assert!(buf == expect);
         }
         let c = r.counts();
@@ -536,7 +537,7 @@ mod tests {
         }
         let mut expect = vec![0u8; buf.len()];
         scene
-            .render(
+            .render_per_pixel(
                 1,
                 PixelRect::new(12288, 9216, w, h),
                 &mut image_of(&mut expect, w, h, Layout::Rgb24),

@@ -674,15 +674,33 @@ impl Scene {
     ///
     /// Output pixel `(i, j)` shows the sensor area
     /// `window.x + i·sx .. window.x + (i+1)·sx` (and likewise in `y`), where
-    /// `sx = window.width / image.width`. The same inputs always give the same bytes.
-    ///
-    /// Every call evaluates every pixel; [`crate::Renderer`] gives the same bytes faster when
-    /// frames of a still camera are rendered one after another.
+    /// `sx = window.width / image.width`. The same inputs always give the same bytes: those of
+    /// [`Scene::render_per_pixel`], from column tables (`render/fill.rs`) at a fraction of its
+    /// cost. [`crate::Renderer`] gives the same bytes faster still when frames are rendered
+    /// one after another (a still camera's background is kept).
     ///
     /// # Errors
     /// [`RenderError`] when the window does not fit the sensor or the image does not fit its
     /// buffer. Nothing is written then.
     pub fn render(
+        &self,
+        sequence: u64,
+        window: PixelRect,
+        image: &mut ImageMut<'_>,
+    ) -> Result<(), RenderError> {
+        self.check_request(window, image)?;
+        let state = self.frame(sequence);
+        let _ = self.fill(&state, window, image, Fill::Everything, 1, &mut Columns::default());
+        Ok(())
+    }
+
+    /// [`Scene::render`] by the reference: the whole scene function evaluated at every output
+    /// pixel (about 40 ns a pixel on one core). It defines the bytes every faster path must
+    /// give (the tests compare them) and is the benchmarks' baseline.
+    ///
+    /// # Errors
+    /// As [`Scene::render`].
+    pub fn render_per_pixel(
         &self,
         sequence: u64,
         window: PixelRect,

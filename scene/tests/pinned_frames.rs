@@ -13,11 +13,17 @@ fn fnv(bytes: &[u8]) -> u64 {
         .fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
 }
 
+/// The hash of one frame, rendered by the reference (`Scene::render_per_pixel`); `Scene::render`
+/// (column tables) must give the same bytes.
 fn hash(scene: &Scene, seq: u64, window: PixelRect, w: u32, h: u32, layout: Layout) -> u64 {
     let stride = w as usize * layout.bytes_per_pixel();
     let mut buf = vec![0u8; stride * h as usize];
     let mut img = ImageMut { data: &mut buf, width: w, height: h, stride, layout };
+    scene.render_per_pixel(seq, window, &mut img).unwrap();
+    let mut fast = vec![0u8; buf.len()];
+    let mut img = ImageMut { data: &mut fast, width: w, height: h, stride, layout };
     scene.render(seq, window, &mut img).unwrap();
+    assert!(fast == buf, "Scene::render differs from the reference: frame {seq} {window:?}");
     fnv(&buf)
 }
 
