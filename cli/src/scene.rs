@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::Context as _;
-use fovea_scene::{ImageMut, PixelRect, Scene, SceneConfig};
+use fovea_scene::{ImageMut, PixelRect, Renderer, Scene, SceneConfig};
 use serde_json::json;
 
 use crate::image::write_png;
@@ -55,9 +55,11 @@ pub fn run(a: &SceneArgs<'_>) -> anyhow::Result<()> {
                 let (scene, written) = (&scene, &written);
                 s.spawn(move || -> anyhow::Result<()> {
                     let mut pixels = vec![0u8; (w * h * 3) as usize];
+                    // A worker's frames are a stream: a still camera's background is kept.
+                    let mut renderer = Renderer::new(scene.clone());
                     for i in (k as u64..a.frames).step_by(jobs) {
                         let mut img = ImageMut::rgb24(&mut pixels, w, h);
-                        scene.render(a.start + i, PixelRect::new(0, 0, sw, sh), &mut img)?;
+                        renderer.render(a.start + i, PixelRect::new(0, 0, sw, sh), &mut img)?;
                         write_png(&a.out.join(format!("{i:06}.png")), w, h, 3, &pixels)?;
                         let n = written.fetch_add(1, Ordering::Relaxed) + 1;
                         if n % 50 == 0 || n == a.frames {
