@@ -1,8 +1,9 @@
-//! The background alone, fast: the same bytes as [`Pass::Background`] at a fraction of the
-//! cost, for read-outs that cannot be kept (a camera that pans, zooms or drives) and for the
-//! tiles and requests [`crate::Renderer`] keeps.
+//! Drawing from column tables: the bytes of the per-pixel function ([`Pass`]) at a fraction
+//! of its cost, for [`Scene::render`], for the read-outs [`crate::Renderer`] cannot keep (a
+//! camera that pans, zooms or drives), for the tiles and requests it keeps, and for the
+//! objects it draws over them.
 //!
-//! [`Scene::render`] evaluates the whole background function at every pixel. But in a
+//! [`Scene::render_per_pixel`] evaluates the whole scene function at every pixel. But in a
 //! read-out of the pitch or the street much of it depends on the column alone: the world `x`
 //! of an output column is the same in every row, and so are the mowing stripe's colour, the
 //! board's, the cells of the crowd, grain and patch noise it falls in; on the street, the
@@ -10,11 +11,14 @@
 //! are computed once per frame into a table, what depends on the row once per row, and each
 //! pixel combines them with the same arithmetic, in the same order, as the per-pixel
 //! function (IEEE-754 operations give the same result wherever they are computed; Rust never
-//! fuses them). Where a pitch marking or the centre circle can reach, the pixel is evaluated
-//! by the per-pixel function itself.
+//! fuses them), in loops the compiler vectorises where it can. Where a pitch marking or the
+//! centre circle can reach, the per-pixel function's own marking code draws over the grass
+//! computed so; objects are drawn by its own code over the background's colours, before they
+//! are rounded to bytes.
 //!
-//! The tests compare every byte with [`Pass::Background`] over windows, scales, layouts,
-//! scenes and frames.
+//! The tests compare every byte with [`Pass::Background`] and [`Pass::Everything`] (objects
+//! drawn over a kept background too), over windows, scales, layouts, scenes, frames and
+//! thread counts.
 
 use super::{
     ASPHALT, BOARD_BLOCK, BOARDS, BackgroundRow, COARSE_CELL, CROWD, CROWD_CELL, CROWD_MEAN,
