@@ -221,10 +221,7 @@ struct BackgroundRow<'a> {
     crowd_row: i32,
     grain_row: i32,
     inv_f: f32,
-    coarse_row: i32,
-    coarse_fy: f32,
-    cached_cell: i32,
-    cached: (f32, f32, f32, f32),
+    coarse: CellCache,
     marks: [u8; 9],
     n_marks: usize,
     circle_row: bool,
@@ -251,10 +248,7 @@ impl<'a> BackgroundRow<'a> {
             crowd_row: floor_i32(y * (1.0 / CROWD_CELL)),
             grain_row: floor_i32(y * (1.0 / GRAIN_CELL)),
             inv_f: 1.0 / f,
-            coarse_row: floor_i32(gy),
-            coarse_fy: gy - floor_i32(gy) as f32,
-            cached_cell: i32::MIN,
-            cached: (0.0, 0.0, 0.0, 0.0),
+            coarse: CellCache::new(bg.seed, floor_i32(gy), gy - floor_i32(gy) as f32),
             marks,
             n_marks,
             circle_row: (y - bg.circle.1).abs() <= bg.circle.2 + LINE_HALF_WIDTH + f,
@@ -273,22 +267,48 @@ impl<'a> BackgroundRow<'a> {
     /// The coarse noise in lattice cell `ix` of this row, `fx` of the way across it.
     #[inline]
     fn coarse_at(&mut self, ix: i32, fx: f32) -> f32 {
-        if ix != self.cached_cell {
-            let (s, iy) = (self.bg.seed, self.coarse_row);
-            self.cached = (
+        self.coarse.at(ix, fx)
+    }
+}
+
+/// Bilinear value noise between two rows of the unit lattice (`row` and `row + 1`, `fy` of
+/// the way down), with the four corners of the last cell asked for kept: a cell spans many
+/// output pixels, so its corners are hashed once.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CellCache {
+    seed: u32,
+    pub(crate) row: i32,
+    pub(crate) fy: f32,
+    cell: i32,
+    corners: (f32, f32, f32, f32),
+}
+
+impl CellCache {
+    pub(crate) fn new(seed: u32, row: i32, fy: f32) -> Self {
+        Self { seed, row, fy, cell: i32::MIN, corners: (0.0, 0.0, 0.0, 0.0) }
+    }
+
+    /// The noise in lattice cell `ix`, `fx` of the way across it.
+    #[inline]
+    pub(crate) fn at(&mut self, ix: i32, fx: f32) -> f32 {
+        if ix != self.cell {
+            let (s, iy) = (self.seed, self.row);
+            self.corners = (
                 lattice_signed(s, ix, iy),
                 lattice_signed(s, ix + 1, iy),
                 lattice_signed(s, ix, iy + 1),
                 lattice_signed(s, ix + 1, iy + 1),
             );
-            self.cached_cell = ix;
+            self.cell = ix;
         }
-        let (a, b, c, d) = self.cached;
+        let (a, b, c, d) = self.corners;
         let top = a + (b - a) * fx;
         let bot = c + (d - c) * fx;
-        top + (bot - top) * self.coarse_fy
+        top + (bot - top) * self.fy
     }
+}
 
+impl<'a> BackgroundRow<'a> {
     #[inline]
     fn colour(&mut self, x: f32) -> Rgb {
         let bg = self.bg;

@@ -20,6 +20,7 @@
 //! drawn over a kept background too), over windows, scales, layouts, scenes, frames and
 //! thread counts.
 
+use super::CellCache;
 use super::{
     ASPHALT, BOARD_BLOCK, BOARDS, BackgroundRow, COARSE_CELL, CROWD, CROWD_CELL, CROWD_MEAN,
     FAR_TOUCHLINE, FrameSetup, GLASS, GRAIN_CELL, HAZE, ImageMut, LINE_HALF_WIDTH, Layout, MARKING,
@@ -422,7 +423,7 @@ impl PitchRow {
             kind,
             grain_seed: (bg.seed ^ 0x9a1e) ^ (r.grain_row as u32).wrapping_mul(LATTICE_Y),
             amp: r.grain_amp,
-            fy: r.coarse_fy,
+            fy: r.coarse.fy,
             table: false,
             lines: [(0, 0); 11],
             n_lines: 0,
@@ -430,7 +431,7 @@ impl PitchRow {
         if kind != PitchKind::Pitch {
             return st;
         }
-        st.table = cells.cover(bg.seed, r.coarse_row, cols.coarse_range);
+        st.table = cells.cover(bg.seed, r.coarse.row, cols.coarse_range);
         // Where a marking or the circle can reach, the per-pixel function itself. The ranges
         // are a world unit wider on each side than its own tests, so they hold every pixel
         // it marks.
@@ -669,11 +670,8 @@ struct Ground {
     centre_along: f32,
     joints_along: f32,
     haze: f32,
-    noise_seed: u32,
-    noise_row: i32,
-    noise_ty: f32,
-    cached_cell: i32,
-    cached: (f32, f32, f32, f32),
+    /// The wear noise's cells along this row.
+    noise: CellCache,
 }
 
 impl Ground {
@@ -691,11 +689,7 @@ impl Ground {
             centre_along: periodic_box(z, 12.0, 3.0, fz),
             joints_along: 1.0 - 0.25 * periodic_box(z, 0.8, 0.05, fz),
             haze,
-            noise_seed: v.seed ^ 0xa5f1,
-            noise_row,
-            noise_ty: gz - noise_row as f32,
-            cached_cell: i32::MIN,
-            cached: (0.0, 0.0, 0.0, 0.0),
+            noise: CellCache::new(v.seed ^ 0xa5f1, noise_row, gz - noise_row as f32),
         }
     }
 
@@ -704,21 +698,7 @@ impl Ground {
     #[inline]
     fn noise(&mut self, x: f32) -> f32 {
         let ix = floor_i32(x);
-        let tx = x - ix as f32;
-        if ix != self.cached_cell {
-            let (s, iy) = (self.noise_seed, self.noise_row);
-            self.cached = (
-                lattice_signed(s, ix, iy),
-                lattice_signed(s, ix + 1, iy),
-                lattice_signed(s, ix, iy + 1),
-                lattice_signed(s, ix + 1, iy + 1),
-            );
-            self.cached_cell = ix;
-        }
-        let (a, b, c, d) = self.cached;
-        let top = a + (b - a) * tx;
-        let bot = c + (d - c) * tx;
-        top + (bot - top) * self.noise_ty
+        self.noise.at(ix, x - ix as f32)
     }
 
     #[inline]
