@@ -2,7 +2,9 @@
 //!
 //! Per component: parameters, GFLOPs per call and the median time per call, with onnxruntime's
 //! median on the same ONNX file, the same preprocessed input and the same thread count measured
-//! in the same run (ratio tract / onnxruntime); then the end-to-end control delay of the daemon
+//! in the same run (ratio tract / onnxruntime); for each detector, fovea's graph passes
+//! (`fovea_perception::graph`) against tract's stock ones, run by run; then the end-to-end
+//! control delay of the daemon
 //! at 30 fps (the mock sensor, the detector, the tracker and a policy in their real threads).
 
 use std::path::{Path, PathBuf};
@@ -81,17 +83,14 @@ struct OpTime {
 }
 
 /// Times every node of the detector's tract plan, built as `YoloDetector::new` builds it
-/// (decluttered, optimised, the same executor), over `runs` runs on a constant input after
+/// (`fovea_perception::graph`'s passes, the same executor), over `runs` runs on a constant input after
 /// two unmeasured ones; grouped by operator kind, slowest first.
 fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec<OpTime>, f64)> {
     use tract_onnx::prelude::*;
     use tract_onnx::tract_core::plan::eval;
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
-    let typed = tract_onnx::onnx()
-        .model_for_read(&mut &bytes[..])?
-        .into_typed()?
-        .into_decluttered()?
-        .into_optimized()?;
+    let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
+    let typed = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
     let plan = if threads > 1 {
         let options = RunOptions {
             executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
@@ -193,16 +192,84 @@ struct EngineRow {
     ort_sum: f64,
 }
 
+/// The detector through tract's stock passes and through fovea's (`fovea_perception::graph`),
+/// one thread count, runs alternating on the same input.
+struct PassesRow {
+    threads: usize,
+    stock_ms: f64,
+    fovea_ms: f64,
+    /// The largest absolute difference between the two plans' outputs, and the largest
+    /// absolute output (for scale).
+    max_diff: f32,
+    max_abs: f32,
+}
+
+/// Builds the detector's plan both ways and times them alternately (`iterations` runs each
+/// after two unmeasured ones), on the detector's own preprocessed `input`.
+fn passes_ab(
+    bytes: &[u8],
+    threads: usize,
+    iterations: usize,
+    input: &[f32],
+    shape: &[usize],
+) -> anyhow::Result<PassesRow> {
+    use tract_onnx::prelude::*;
+    let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
+    let stock = typed.clone().into_decluttered()?.into_optimized()?;
+    let ours = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
+    let runnable = |m: TypedModel| -> TractResult<std::sync::Arc<TypedSimplePlan>> {
+        if threads > 1 {
+            let options = RunOptions {
+                executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
+                ..RunOptions::default()
+            };
+            m.into_runnable_with_options(&options)
+        } else {
+            m.into_runnable()
+        }
+    };
+    let plans = [runnable(stock)?, runnable(ours)?];
+    let mut states = plans.iter().map(|p| p.spawn()).collect::<TractResult<Vec<_>>>()?;
+    let input = Tensor::from_shape(shape, input)?.into_tvalue();
+    let mut times = [Vec::with_capacity(iterations), Vec::with_capacity(iterations)];
+    let mut outputs: [Vec<f32>; 2] = [Vec::new(), Vec::new()];
+    for run in 0..iterations + 2 {
+        for (i, state) in states.iter_mut().enumerate() {
+            let t = Instant::now();
+            let out = state.run(tvec![input.clone()])?;
+            if run >= 2 {
+                times[i].push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            if run == 0 {
+                let t = out[0].clone().into_tensor();
+                outputs[i] = t.try_as_plain_ram()?.as_slice::<f32>()?.to_vec();
+            }
+        }
+    }
+    let [a, b] = &outputs;
+    let max_diff = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let max_abs = a.iter().map(|x| x.abs()).fold(0.0f32, f32::max);
+    let [mut stock_t, mut fovea_t] = times;
+    Ok(PassesRow {
+        threads,
+        stock_ms: median(&mut stock_t),
+        fovea_ms: median(&mut fovea_t),
+        max_diff,
+        max_abs,
+    })
+}
+
 fn detector_rows(
     args: &Args,
     py: &Path,
     model: &Path,
     frame: &[u8],
-) -> anyhow::Result<(Vec<EngineRow>, ModelFacts)> {
+) -> anyhow::Result<(Vec<EngineRow>, Vec<PassesRow>, ModelFacts)> {
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
     let dir = tempfile::tempdir()?;
     let input_path = dir.path().join("input.f32");
     let mut rows = Vec::new();
+    let mut passes = Vec::new();
     let mut facts = None;
     for &threads in &args.threads {
         let mut det =
@@ -228,6 +295,9 @@ fn detector_rows(
         let tract_sum: f64 =
             det.raw_output().map_or(0.0, |o| o.iter().map(|&v| f64::from(v)).sum());
         let input = det.input().context("detector input")?;
+        let f = det.facts();
+        let shape = [1, 3, f.input_height as usize, f.input_width as usize];
+        passes.push(passes_ab(&bytes, threads, args.iterations, input, &shape)?);
         let mut raw = Vec::with_capacity(input.len() * 4);
         for v in input {
             raw.extend_from_slice(&v.to_le_bytes());
@@ -253,7 +323,7 @@ fn detector_rows(
             ort_sum: v["output0_sum"].as_f64().unwrap_or(f64::NAN),
         });
     }
-    Ok((rows, facts.context("no thread count")?))
+    Ok((rows, passes, facts.context("no thread count")?))
 }
 
 /// onnxruntime's median on `model` with `input` (a raw f32 file or a folder of `.npy`).
@@ -555,8 +625,8 @@ fn main() -> anyhow::Result<()> {
     let mut detectors = Vec::new();
     for model in &args.detector {
         eprintln!("timing the detector {} ...", model.display());
-        let (rows, facts) = detector_rows(&args, &py, model, &frame)?;
-        detectors.push((model.clone(), rows, facts));
+        let (rows, passes, facts) = detector_rows(&args, &py, model, &frame)?;
+        detectors.push((model.clone(), rows, passes, facts));
     }
     eprintln!("timing the tracker and the policies ...");
     let (tracker_us, tracker) = tracker_us(2000);
@@ -593,7 +663,7 @@ fn main() -> anyhow::Result<()> {
         "| component | parameters | GFLOPs / call | threads | tract ms | onnxruntime ms | tract / onnxruntime | paper (i7-7700HQ) ms |"
     );
     println!("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
-    for (model, rows, f) in &detectors {
+    for (model, rows, _, f) in &detectors {
         for r in rows {
             println!(
                 "| YOLO-11n saliency detector `{}`, {}x{} input | {:.2}M | {:.2} | {} | {:.1} | {:.1} | {:.2}x | 55 |",
@@ -647,7 +717,7 @@ fn main() -> anyhow::Result<()> {
             r.threads, r.tract_sum, r.ort_sum
         );
     }
-    for (model, rows, f) in &detectors {
+    for (model, rows, _, f) in &detectors {
         for r in rows {
             let rel = ((r.tract_sum - r.ort_sum) / r.ort_sum.abs().max(1e-9)).abs();
             println!(
@@ -661,9 +731,33 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
+    println!(
+        "\nfovea's graph passes (`fovea_perception::graph`: no concat-then-einsum split, DFL max by halving) against tract's stock `into_decluttered().into_optimized()`: the same ONNX, input and threads, runs alternating, median of {} each\n",
+        args.iterations
+    );
+    println!(
+        "| detector (input) | threads | stock passes ms | fovea's passes ms | stock / fovea | max abs output difference (max abs output) |"
+    );
+    println!("| --- | ---: | ---: | ---: | ---: | ---: |");
+    for (model, _, passes, f) in &detectors {
+        for p in passes {
+            println!(
+                "| `{}` ({}x{}) | {} | {:.1} | {:.1} | {:.2}x | {:.1e} ({:.1e}) |",
+                file_name(model),
+                f.input_width,
+                f.input_height,
+                p.threads,
+                p.stock_ms,
+                p.fovea_ms,
+                p.stock_ms / p.fovea_ms,
+                p.max_diff,
+                p.max_abs
+            );
+        }
+    }
     println!("\ntracker update for 25 objects: {tracker_us:.1} µs (median of 1970 updates)");
     if args.profile_runs > 0
-        && let Some((model, _, f)) = detectors.first()
+        && let Some((model, _, _, f)) = detectors.first()
     {
         println!(
             "\nwhere tract spends the {}x{} detector's time (per operator kind, every node timed, mean of {} runs on a constant input; the per-node timing adds a little)\n",
@@ -702,7 +796,7 @@ fn main() -> anyhow::Result<()> {
             "| detector (input) | detector threads | plans | median frames | max frames | detector p50 in the daemon ms |"
         );
         println!("| --- | ---: | ---: | ---: | ---: | ---: |");
-        for (model, _, f) in &detectors {
+        for (model, _, _, f) in &detectors {
             let size = format!("`{}` ({}x{})", file_name(model), f.input_width, f.input_height);
             for &threads in &args.delay_threads {
                 eprintln!(

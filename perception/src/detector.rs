@@ -213,7 +213,8 @@ impl YoloDetector {
         let [1, 3, h, w] = shape[..] else {
             return Err(DetectorError::Model(format!("input shape {shape:?} is not 1x3xHxW")));
         };
-        let typed = model.into_typed().map_err(inference)?.into_decluttered().map_err(inference)?;
+        let typed =
+            crate::graph::declutter(model.into_typed().map_err(inference)?).map_err(inference)?;
         let (parameters, gflops) = count_cost(&typed);
         let out =
             typed.output_fact(0).map_err(inference)?.shape.as_concrete().map(<[usize]>::to_vec);
@@ -247,7 +248,7 @@ impl YoloDetector {
                 }
             }
         };
-        let optimized = typed.into_optimized().map_err(inference)?;
+        let optimized = crate::graph::optimize(typed).map_err(inference)?;
         let plan = if cfg.threads > 1 {
             let options = RunOptions {
                 executor: Some(tract_linalg::multithread::Executor::multithread(cfg.threads)),

@@ -8,6 +8,8 @@
 //! # Layout
 //! - [`geometry`]: the box type.
 //! - [`detection`]: detections and NMS.
+//! - [`graph`]: the graph passes every tract network here goes through (in place of tract's
+//!   stock declutter and optimise).
 //! - [`hungarian`]: minimum-cost assignment.
 //! - [`kalman`]: constant-velocity box filter.
 //! - [`tracker`]: association, birth/death, gap-filled history, prediction.
@@ -23,6 +25,7 @@
 pub mod detection;
 pub mod detector;
 pub mod geometry;
+pub mod graph;
 pub mod hungarian;
 pub mod kalman;
 pub mod learned;

@@ -113,13 +113,9 @@ fn plan(
 ) -> Result<std::sync::Arc<TypedSimplePlan>, OcrError> {
     let mut model = model.clone();
     model.set_input_fact(0, f32::fact([1.to_dim(), 3.to_dim(), h, w]).into()).map_err(inference)?;
-    model
-        .into_typed()
-        .map_err(inference)?
-        .into_optimized()
-        .map_err(inference)?
-        .into_runnable()
-        .map_err(inference)
+    let typed = model.into_typed().map_err(inference)?;
+    let typed = crate::graph::declutter(typed).map_err(inference)?;
+    crate::graph::optimize(typed).map_err(inference)?.into_runnable().map_err(inference)
 }
 
 /// A model and its plans for the input sizes seen so far (most recent first). tract cannot

@@ -26,9 +26,9 @@ type Plan = TypedSimpleState;
 
 fn load(onnx: &[u8], threads: usize) -> Result<(Plan, TypedModel, NetFacts), LearnedError> {
     let model = tract_onnx::onnx().model_for_read(&mut &onnx[..]).map_err(tract)?;
-    let typed = model.into_typed().map_err(tract)?.into_decluttered().map_err(tract)?;
+    let typed = crate::graph::declutter(model.into_typed().map_err(tract)?).map_err(tract)?;
     let (parameters, gflops) = count_cost(&typed);
-    let optimized = typed.clone().into_optimized().map_err(tract)?;
+    let optimized = crate::graph::optimize(typed.clone()).map_err(tract)?;
     let plan = if threads > 1 {
         let options = RunOptions {
             executor: Some(tract_linalg::multithread::Executor::multithread(threads)),

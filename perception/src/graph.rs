@@ -1,0 +1,176 @@
+//! The graph passes every network fovea runs through tract goes through, between typing and
+//! code generation. They replace tract's stock `into_decluttered()` / `into_optimized()`.
+//!
+//! Two differences from the stock passes, each measured on the 480×288 YOLO-11n detector
+//! (`docs/benchmarks.md`, the per-operator table under "Detector, ROI encoder and control delay"):
+//!
+//! 1. **No concat-then-einsum split.** tract's declutter rewrites a convolution whose input
+//!    is a channel concatenation into one matrix product per concatenated part, summed
+//!    (`ConcatThenEinsum`). On YOLO's C3k2 blocks that turns one 1×1 convolution of 48 or 96
+//!    input channels into three of 16 or 32, each reading and writing the whole output: the
+//!    products become memory-bound. Keeping the concatenation and one product is faster.
+//! 2. **A max over a small axis by halving.** tract's `Reduce<Max>` walks the output element
+//!    by element through a generic path (its `Reduce<Sum>` is vectorised). The detector's DFL
+//!    softmax (`train/detector/onnx_rewrite.py`) takes a max over 16 bins at every anchor, and
+//!    that generic path cost 2 ms a frame. A max is exact whatever the order, so the same
+//!    values come from comparing the two halves of the axis, then the halves of that, and so
+//!    on: four element-wise `Max` over ever-smaller slices for 16 bins. Outputs are bit
+//!    for bit those of the reduction.
+//!
+//! Nothing here changes what a network computes beyond floating-point summation order (1);
+//! the tests compare against tract's stock passes.
+
+use tract_onnx::prelude::*;
+use tract_onnx::tract_core::internal::DimLike;
+use tract_onnx::tract_core::ops::array::Slice;
+use tract_onnx::tract_core::ops::nn::{Reduce, Reducer};
+use tract_onnx::tract_core::optim::Optimizer;
+
+/// The largest axis a max is rewritten over (the tree has `log2` levels; beyond this the
+/// slices cost more than they save).
+const MAX_HALVED_AXIS: usize = 64;
+
+/// Types-only model in, decluttered model out: [`reduce_max_by_halving`], then tract's
+/// declutter passes less `ConcatThenEinsum`.
+///
+/// # Errors
+/// Whatever tract reports for the model.
+pub fn declutter(mut model: TypedModel) -> TractResult<TypedModel> {
+    reduce_max_by_halving(&mut model)?;
+    let mut passes = Optimizer::declutter();
+    passes.passes.retain(|p| !format!("{p:?}").starts_with("ConcatThenEinsum"));
+    passes.optimize(&mut model)?;
+    Ok(model)
+}
+
+/// A model from [`declutter`] in, code-generated model out (tract's codegen, which does not
+/// declutter again).
+///
+/// # Errors
+/// Whatever tract reports for the model.
+pub fn optimize(mut model: TypedModel) -> TractResult<TypedModel> {
+    model.optimize()?;
+    Ok(model)
+}
+
+/// Replaces every `Reduce<Max>` over one axis of at most [`MAX_HALVED_AXIS`] elements of
+/// `f32` by a tree of slices and element-wise maxima (see the module documentation). Returns
+/// how many it replaced.
+///
+/// # Errors
+/// Whatever tract reports while patching.
+pub fn reduce_max_by_halving(model: &mut TypedModel) -> TractResult<usize> {
+    let mut replaced = 0;
+    loop {
+        let found = model.nodes().iter().find_map(|node| {
+            let reduce = node.op_as::<Reduce>()?;
+            if reduce.reducer != Reducer::Max || reduce.axes.len() != 1 {
+                return None;
+            }
+            let axis = reduce.axes[0];
+            let fact = model.outlet_fact(*node.inputs.first()?).ok()?;
+            let len = fact.shape.get(axis)?.to_usize().ok()?;
+            (fact.datum_type == f32::datum_type() && (2..=MAX_HALVED_AXIS).contains(&len))
+                .then_some((node.id, axis, len))
+        });
+        let Some((id, axis, len)) = found else { return Ok(replaced) };
+        let node = model.node(id);
+        let name = node.name.clone();
+        let mut patch = TypedModelPatch::new(format!("{name}: max by halving"));
+        let mut x = patch.tap_model(model, node.inputs[0])?;
+        let mut n = len;
+        let mut level = 0;
+        while n > 1 {
+            // Both halves are `ceil(n / 2)` long; for an odd `n` they share the middle element,
+            // which a max does not mind.
+            let half = n.div_ceil(2);
+            let lo = patch.wire_node(
+                format!("{name}.halve{level}.lo"),
+                Slice::new(axis, 0, half),
+                &[x],
+            )?[0];
+            let hi = patch.wire_node(
+                format!("{name}.halve{level}.hi"),
+                Slice::new(axis, n - half, n),
+                &[x],
+            )?[0];
+            x = patch.wire_node(
+                format!("{name}.halve{level}.max"),
+                tract_onnx::tract_core::ops::math::max(),
+                &[lo, hi],
+            )?[0];
+            n = half;
+            level += 1;
+        }
+        patch.shunt_outside(model, OutletId::new(id, 0), x)?;
+        patch.apply(model)?;
+        model.compact()?;
+        replaced += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tract_onnx::tract_core::ops::nn::Reduce;
+
+    /// A one-node model: `Reduce<Max>` over `axis` of an input of `shape`.
+    fn max_model(shape: &[usize], axis: usize) -> TypedModel {
+        let mut model = TypedModel::default();
+        let x = model.add_source("x", f32::fact(shape)).unwrap();
+        let y = model
+            .wire_node("max", Reduce { axes: tvec![axis], reducer: Reducer::Max }, &[x])
+            .unwrap();
+        model.select_output_outlets(&y).unwrap();
+        model
+    }
+
+    fn run(model: TypedModel, input: &Tensor) -> Tensor {
+        let plan = model.into_runnable().unwrap();
+        plan.run(tvec![input.clone().into_tvalue()]).unwrap().remove(0).into_tensor()
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.try_as_plain_ram().unwrap().as_slice::<f32>().unwrap().to_vec()
+    }
+
+    #[test]
+    fn a_halved_max_gives_the_reductions_values_on_every_axis_and_odd_lengths() {
+        for (shape, axis) in [
+            (vec![2, 16, 35], 1),
+            (vec![3, 5, 7], 0),
+            (vec![3, 5, 7], 1),
+            (vec![3, 5, 7], 2),
+            (vec![1, 1, 4, 9], 3),
+        ] {
+            let count: usize = shape.iter().product();
+            // Distinct values in a scrambled order, negatives included, so that every
+            // position along the axis is the maximum somewhere.
+            let data: Vec<f32> =
+                (0..count).map(|i| ((i * 7919) % count) as f32 - count as f32 / 2.0).collect();
+            let input = Tensor::from_shape(&shape, &data).unwrap();
+            let reference = run(max_model(&shape, axis), &input);
+            let mut rewritten = max_model(&shape, axis);
+            assert_eq!(reduce_max_by_halving(&mut rewritten).unwrap(), 1, "{shape:?} axis {axis}");
+            assert!(
+                rewritten.nodes().iter().all(|n| n.op_as::<Reduce>().is_none()),
+                "the reduction is still there"
+            );
+            let got = run(rewritten, &input);
+            assert_eq!(got.shape(), reference.shape(), "{shape:?} axis {axis}");
+            assert_eq!(values(&got), values(&reference), "{shape:?} axis {axis}");
+        }
+    }
+
+    #[test]
+    fn a_long_axis_and_other_reductions_are_left_to_tract() {
+        let mut long = max_model(&[2, MAX_HALVED_AXIS + 1], 1);
+        assert_eq!(reduce_max_by_halving(&mut long).unwrap(), 0);
+        let mut model = TypedModel::default();
+        let x = model.add_source("x", f32::fact([2, 16])).unwrap();
+        let y =
+            model.wire_node("sum", Reduce { axes: tvec![1], reducer: Reducer::Sum }, &[x]).unwrap();
+        model.select_output_outlets(&y).unwrap();
+        assert_eq!(reduce_max_by_halving(&mut model).unwrap(), 0);
+    }
+}
