@@ -448,9 +448,10 @@ def page(res, prev_ttff):
     # ---- runtime
     w("## Detector, ROI encoder and control delay (`fovea-bench-runtime`)")
     w("")
-    w("tract against onnxruntime on the same ONNX file and thread count, alternating in one "
-      "run; then the daemon in-process for the end-to-end control delay (frames from a plan's "
-      "source frame to the first frame it commanded). Its output as printed:")
+    w("tract against onnxruntime on the same ONNX file, input and thread count, taking turns "
+      "of five calls in one run; fovea's graph passes against tract's stock ones; then the "
+      "daemon in-process for the end-to-end control delay (frames from a plan's source frame "
+      "to the first frame it commanded). Its output as printed:")
     w("")
     w(rt["text"].strip())
     w("")

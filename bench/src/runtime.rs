@@ -1,14 +1,15 @@
 //! `fovea-bench-runtime`: the paper's runtime table (Table 2) for this machine.
 //!
 //! Per component: parameters, GFLOPs per call and the median time per call, with onnxruntime's
-//! median on the same ONNX file, the same preprocessed input and the same thread count measured
-//! in the same run (ratio tract / onnxruntime); for each detector, fovea's graph passes
-//! (`fovea_perception::graph`) against tract's stock ones, run by run; then the end-to-end
-//! control delay of the daemon
-//! at 30 fps (the mock sensor, the detector, the tracker and a policy in their real threads).
+//! median on the same ONNX file, the same preprocessed input and the same thread count, the two
+//! engines taking turns of a few calls (ratio tract / onnxruntime); for each detector, fovea's
+//! graph passes (`fovea_perception::graph`) against tract's stock ones, run by run; then the
+//! end-to-end control delay of the daemon at 30 fps (the mock sensor, the detector, the
+//! tracker and a policy in their real threads).
 
+use std::io::{BufRead as _, BufReader, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, bail};
@@ -286,89 +287,143 @@ fn detector_rows(
         for _ in 0..3 {
             det.detect(&view, &mut out)?;
         }
-        let mut times = Vec::with_capacity(args.iterations);
-        for _ in 0..args.iterations {
-            let t = Instant::now();
+        // onnxruntime gets the input tract's preprocessing made, and the two alternate.
+        let input = det.input().context("detector input")?.to_vec();
+        std::fs::write(
+            &input_path,
+            input.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
+        )?;
+        let mut ort = OrtServer::start(py, model, threads, &input_path)?;
+        let (tract_ms, ort_ms) = alternate(args.iterations, &mut ort, || {
             det.detect(&view, &mut out)?;
-            times.push(t.elapsed().as_secs_f64() * 1e3);
-        }
+            Ok(0.0)
+        })?
+        .medians();
+        let ort_sum = ort.finish()?;
         let tract_sum: f64 =
             det.raw_output().map_or(0.0, |o| o.iter().map(|&v| f64::from(v)).sum());
-        let input = det.input().context("detector input")?;
         let f = det.facts();
         let shape = [1, 3, f.input_height as usize, f.input_width as usize];
-        passes.push(passes_ab(&bytes, threads, args.iterations, input, &shape)?);
-        let mut raw = Vec::with_capacity(input.len() * 4);
-        for v in input {
-            raw.extend_from_slice(&v.to_le_bytes());
-        }
-        std::fs::write(&input_path, raw)?;
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
-        let o = Command::new(py)
-            .arg(&script)
-            .arg(model)
-            .arg(threads.to_string())
-            .arg(args.iterations.to_string())
-            .arg(&input_path)
-            .output()?;
-        if !o.status.success() {
-            bail!("onnxruntime benchmark failed: {}", String::from_utf8_lossy(&o.stderr));
-        }
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
-        rows.push(EngineRow {
-            threads,
-            tract_ms: median(&mut times),
-            ort_ms: v["median_ms"].as_f64().unwrap_or(f64::NAN),
-            tract_sum,
-            ort_sum: v["output0_sum"].as_f64().unwrap_or(f64::NAN),
-        });
+        passes.push(passes_ab(&bytes, threads, args.iterations, &input, &shape)?);
+        rows.push(EngineRow { threads, tract_ms, ort_ms, tract_sum, ort_sum });
     }
     Ok((rows, passes, facts.context("no thread count")?))
 }
 
-/// onnxruntime's median on `model` with `input` (a raw f32 file or a folder of `.npy`).
-fn ort_ms(
-    py: &Path,
-    model: &Path,
-    threads: usize,
-    iterations: usize,
-    input: &Path,
-) -> anyhow::Result<(f64, f64)> {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
-    let o = Command::new(py)
-        .arg(&script)
-        .arg(model)
-        .arg(threads.to_string())
-        .arg(iterations.to_string())
-        .arg(input)
-        .output()?;
-    if !o.status.success() {
-        bail!(
-            "onnxruntime benchmark of {} failed: {}",
-            model.display(),
-            String::from_utf8_lossy(&o.stderr)
-        );
-    }
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout)?;
-    Ok((v["median_ms"].as_f64().unwrap_or(f64::NAN), v["output0_sum"].as_f64().unwrap_or(f64::NAN)))
+/// onnxruntime in a Python child (`tools/ort_bench.py --serve`) that runs the model once per
+/// request, so that tract and onnxruntime can take turns in one run ([`alternate`]).
+struct OrtServer {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    model: PathBuf,
 }
 
-/// Median milliseconds of `run` over `iterations` calls after 3 warm-up calls, and the value
-/// the last call returned (an output checksum).
-fn timed(
+impl OrtServer {
+    /// Loads `model` with `threads` intra-op threads on `input` (a raw f32 file or a folder of
+    /// `.npy`) and waits until it has run three times.
+    fn start(py: &Path, model: &Path, threads: usize, input: &Path) -> anyhow::Result<Self> {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/ort_bench.py");
+        let mut child = Command::new(py)
+            .arg(&script)
+            .arg("--serve")
+            .arg(model)
+            .arg(threads.to_string())
+            .arg(input)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("starting {} {}", py.display(), script.display()))?;
+        let stdin = child.stdin.take().context("onnxruntime child without stdin")?;
+        let stdout =
+            BufReader::new(child.stdout.take().context("onnxruntime child without stdout")?);
+        let mut server = Self { child, stdin, stdout, model: model.to_path_buf() };
+        let ready = server.line()?;
+        if ready != "ready" {
+            bail!("onnxruntime for {} said {ready:?} instead of ready", model.display());
+        }
+        Ok(server)
+    }
+
+    fn line(&mut self) -> anyhow::Result<String> {
+        let mut line = String::new();
+        if self.stdout.read_line(&mut line)? == 0 {
+            let status = self.child.wait()?;
+            bail!("onnxruntime for {} exited ({status}); its error is above", self.model.display());
+        }
+        Ok(line.trim().to_owned())
+    }
+
+    fn request(&mut self, what: &str) -> anyhow::Result<f64> {
+        writeln!(self.stdin, "{what}")?;
+        self.stdin.flush()?;
+        let line = self.line()?;
+        line.parse().with_context(|| format!("onnxruntime answered {what:?} with {line:?}"))
+    }
+
+    /// One run; its milliseconds as onnxruntime's own clock measured them.
+    fn run(&mut self) -> anyhow::Result<f64> {
+        self.request("run")
+    }
+
+    /// The sum of the last run's output 0; ends the child.
+    fn finish(mut self) -> anyhow::Result<f64> {
+        let sum = self.request("sum")?;
+        drop(self.stdin);
+        self.child.wait()?;
+        Ok(sum)
+    }
+}
+
+/// Times of tract and onnxruntime, one per measured call.
+struct Alternated {
+    tract: Vec<f64>,
+    ort: Vec<f64>,
+    /// What tract's last call returned (an output checksum).
+    tract_last: f64,
+}
+
+impl Alternated {
+    fn medians(mut self) -> (f64, f64) {
+        (median(&mut self.tract), median(&mut self.ort))
+    }
+}
+
+/// Calls of each engine measured in a row before the other's turn (after one unmeasured call
+/// that warms the caches again).
+const BLOCK: usize = 5;
+
+/// `iterations` measured calls of tract (`tract`) and of onnxruntime, in turns of [`BLOCK`]
+/// calls each after 3 unmeasured tract calls: a drift of the machine's speed reaches both
+/// engines alike, and neither is timed on caches the other has just filled (alternating call
+/// by call made onnxruntime's ROI encoder 2× slower than in a block of its own).
+fn alternate(
     iterations: usize,
-    mut run: impl FnMut() -> anyhow::Result<f64>,
-) -> anyhow::Result<(f64, f64)> {
-    let mut times = Vec::with_capacity(iterations);
-    let mut last = 0.0;
-    for i in 0..iterations + 3 {
-        let t = Instant::now();
-        last = run()?;
-        if i >= 3 {
-            times.push(t.elapsed().as_secs_f64() * 1e3);
+    ort: &mut OrtServer,
+    mut tract: impl FnMut() -> anyhow::Result<f64>,
+) -> anyhow::Result<Alternated> {
+    let mut out = Alternated {
+        tract: Vec::with_capacity(iterations),
+        ort: Vec::with_capacity(iterations),
+        tract_last: 0.0,
+    };
+    for _ in 0..3 {
+        out.tract_last = tract()?;
+    }
+    while out.tract.len() < iterations {
+        let n = BLOCK.min(iterations - out.tract.len());
+        out.tract_last = tract()?;
+        for _ in 0..n {
+            let t = Instant::now();
+            out.tract_last = tract()?;
+            out.tract.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        ort.run()?;
+        for _ in 0..n {
+            out.ort.push(ort.run()?);
         }
     }
-    Ok((median(&mut times), last))
+    Ok(out)
 }
 
 /// One learned network: its facts and the timings per thread count.
@@ -421,14 +476,16 @@ fn learned_rows(args: &Args, py: &Path, scene: &Scene) -> anyhow::Result<Vec<Net
             let size = enc.size();
             let mut crop = vec![0.0f32; 3 * size * size];
             crop_resized(&view, &rect, size, &mut crop);
-            let (tract, sum) = timed(args.iterations * 3, || {
-                Ok(enc.run(|x| x.copy_from_slice(&crop))?.iter().map(|&v| f64::from(v)).sum())
-            })?;
             let path = dir.path().join("crop.f32");
             std::fs::write(&path, crop.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())?;
-            let (ort, ort_sum) =
-                ort_ms(py, &args.roi_encoder, threads, args.iterations * 3, &path)?;
-            rows.push(EngineRow { threads, tract_ms: tract, ort_ms: ort, tract_sum: sum, ort_sum });
+            let mut ort = OrtServer::start(py, &args.roi_encoder, threads, &path)?;
+            let times = alternate(args.iterations * 3, &mut ort, || {
+                Ok(enc.run(|x| x.copy_from_slice(&crop))?.iter().map(|&v| f64::from(v)).sum())
+            })?;
+            let tract_sum = times.tract_last;
+            let (tract_ms, ort_ms) = times.medians();
+            let ort_sum = ort.finish()?;
+            rows.push(EngineRow { threads, tract_ms, ort_ms, tract_sum, ort_sum });
         }
         let f = facts.context("no thread count")?;
         out.push(NetRow {
@@ -464,12 +521,14 @@ fn learned_rows(args: &Args, py: &Path, scene: &Scene) -> anyhow::Result<Vec<Net
         for &threads in &args.threads {
             let mut net = SetTransformerNet::new(&bytes, threads)?;
             facts = Some(net.facts());
-            let (tract, sum) = timed(args.iterations * 3, || {
+            let mut ort = OrtServer::start(py, &args.policy, threads, &args.policy_inputs)?;
+            let times = alternate(args.iterations * 3, &mut ort, || {
                 Ok(net.run(&tokens)?.iter().map(|&v| f64::from(v)).sum())
             })?;
-            let (ort, ort_sum) =
-                ort_ms(py, &args.policy, threads, args.iterations * 3, &args.policy_inputs)?;
-            rows.push(EngineRow { threads, tract_ms: tract, ort_ms: ort, tract_sum: sum, ort_sum });
+            let tract_sum = times.tract_last;
+            let (tract_ms, ort_ms) = times.medians();
+            let ort_sum = ort.finish()?;
+            rows.push(EngineRow { threads, tract_ms, ort_ms, tract_sum, ort_sum });
         }
         let f = facts.context("no thread count")?;
         out.push(NetRow {
