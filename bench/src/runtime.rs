@@ -92,15 +92,7 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
     let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
     let typed = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
-    let plan = if threads > 1 {
-        let options = RunOptions {
-            executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
-            ..RunOptions::default()
-        };
-        typed.into_runnable_with_options(&options)?
-    } else {
-        typed.into_runnable()?
-    };
+    let plan = fovea_perception::graph::runnable(typed, threads)?;
     let shape: Vec<usize> = plan
         .model()
         .input_fact(0)?
@@ -218,17 +210,7 @@ fn passes_ab(
     let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
     let stock = typed.clone().into_decluttered()?.into_optimized()?;
     let ours = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
-    let runnable = |m: TypedModel| -> TractResult<std::sync::Arc<TypedSimplePlan>> {
-        if threads > 1 {
-            let options = RunOptions {
-                executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
-                ..RunOptions::default()
-            };
-            m.into_runnable_with_options(&options)
-        } else {
-            m.into_runnable()
-        }
-    };
+    let runnable = |m| fovea_perception::graph::runnable(m, threads);
     let plans = [runnable(stock)?, runnable(ours)?];
     let mut states = plans.iter().map(|p| p.spawn()).collect::<TractResult<Vec<_>>>()?;
     let input = Tensor::from_shape(shape, input)?.into_tvalue();

@@ -249,15 +249,7 @@ impl YoloDetector {
             }
         };
         let optimized = crate::graph::optimize(typed).map_err(inference)?;
-        let plan = if cfg.threads > 1 {
-            let options = RunOptions {
-                executor: Some(tract_linalg::multithread::Executor::multithread(cfg.threads)),
-                ..RunOptions::default()
-            };
-            optimized.into_runnable_with_options(&options).map_err(inference)?
-        } else {
-            optimized.into_runnable().map_err(inference)?
-        };
+        let plan = crate::graph::runnable(optimized, cfg.threads).map_err(inference)?;
 
         let state = plan.spawn().map_err(inference)?;
         let input = Arc::new(Tensor::zero::<f32>(&[1, 3, h, w]).map_err(inference)?);

@@ -17,8 +17,11 @@
 //!    on: four element-wise `Max` over ever-smaller slices for 16 bins. Outputs are bit
 //!    for bit those of the reduction.
 //!
-//! Nothing here changes what a network computes beyond floating-point summation order (1);
-//! the tests compare against tract's stock passes.
+//! Nothing here changes what a network computes beyond floating-point summation order (1):
+//! the tests compare the rewritten max with tract's own reduction, and `fovea-bench-runtime`
+//! prints the largest difference of the detector's outputs under both sets of passes.
+//! [`runnable`] then makes the plan, with tract's thread pool when more than one thread is
+//! asked for.
 
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::DimLike;
@@ -51,6 +54,23 @@ pub fn declutter(mut model: TypedModel) -> TractResult<TypedModel> {
 pub fn optimize(mut model: TypedModel) -> TractResult<TypedModel> {
     model.optimize()?;
     Ok(model)
+}
+
+/// A code-generated model in, a runnable plan out: on tract's multithreaded executor with
+/// `threads` workers when `threads > 1`, on the calling thread otherwise.
+///
+/// # Errors
+/// Whatever tract reports for the model.
+pub fn runnable(model: TypedModel, threads: usize) -> TractResult<Arc<TypedSimplePlan>> {
+    if threads > 1 {
+        let options = RunOptions {
+            executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
+            ..RunOptions::default()
+        };
+        model.into_runnable_with_options(&options)
+    } else {
+        model.into_runnable()
+    }
 }
 
 /// Replaces every `Reduce<Max>` over one axis of at most [`MAX_HALVED_AXIS`] elements of

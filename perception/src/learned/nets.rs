@@ -29,15 +29,7 @@ fn load(onnx: &[u8], threads: usize) -> Result<(Plan, TypedModel, NetFacts), Lea
     let typed = crate::graph::declutter(model.into_typed().map_err(tract)?).map_err(tract)?;
     let (parameters, gflops) = count_cost(&typed);
     let optimized = crate::graph::optimize(typed.clone()).map_err(tract)?;
-    let plan = if threads > 1 {
-        let options = RunOptions {
-            executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
-            ..RunOptions::default()
-        };
-        optimized.into_runnable_with_options(&options).map_err(tract)?
-    } else {
-        optimized.into_runnable().map_err(tract)?
-    };
+    let plan = crate::graph::runnable(optimized, threads).map_err(tract)?;
     Ok((plan.spawn().map_err(tract)?, typed, NetFacts { parameters, gflops }))
 }
 
