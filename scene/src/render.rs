@@ -16,6 +16,7 @@ use crate::scene::{
 use crate::soccer::{FAR_TOUCHLINE, NEAR_TOUCHLINE, STAND_END};
 
 mod fill;
+mod lanes;
 pub(crate) use fill::{Columns, Fill};
 
 const WORLD_HEIGHT: f32 = IMAGE_HEIGHT;
@@ -276,7 +277,7 @@ impl<'a> BackgroundRow<'a> {
 /// output pixels, so its corners are hashed once.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct CellCache {
-    seed: u32,
+    pub(crate) seed: u32,
     pub(crate) row: i32,
     pub(crate) fy: f32,
     cell: i32,

@@ -21,17 +21,19 @@
 //! thread counts.
 
 use super::CellCache;
+use super::lanes::{self, F4};
 use super::{
     ASPHALT, BOARD_BLOCK, BOARDS, BackgroundRow, COARSE_CELL, CROWD, CROWD_CELL, CROWD_MEAN,
     FAR_TOUCHLINE, FrameSetup, GLASS, GRAIN_CELL, HAZE, ImageMut, LINE_HALF_WIDTH, Layout, MARKING,
     PAVEMENT, Pass, ROAD_HALF_WIDTH, Rgb, RoadRow, RowBackground, STAND_END, STRIPE_DARK,
     STRIPE_LIGHT, STRIPE_WIDTH, Spans, WORLD_HEIGHT, building, floor_i32, in_bands, lattice,
-    lattice_signed, mix, periodic_box, strip_coverage,
+    lattice_signed, mix, periodic_box,
 };
 use crate::geometry::PixelRect;
 use crate::hash::{LATTICE_X, LATTICE_Y, lattice_finish};
 use crate::road::{CAMERA_HEIGHT, RoadView};
 use crate::scene::{FrameState, Scene, View};
+use wide::{CmpGt, CmpLt};
 
 /// What the output columns of a pitch read-out depend on, one entry per column (arrays, so
 /// that a row's loops run over plain slices).
@@ -89,11 +91,61 @@ struct RoadColumn {
     haze: f32,
 }
 
+/// [`RoadColumn`]s as arrays, one entry per output column, so that a row's loops over runs
+/// of columns run over plain slices (and the compiler vectorises them).
+#[derive(Debug, Default)]
+struct RoadColumns {
+    xr: Vec<f32>,
+    /// 1 where the column's ray meets a building front, else 0.
+    wall: Vec<f32>,
+    z_wall: Vec<f32>,
+    height: Vec<f32>,
+    facade: [Vec<f32>; 3],
+    shop: [Vec<f32>; 3],
+    glass_along: Vec<f32>,
+    window_along: Vec<f32>,
+    fy: Vec<f32>,
+    haze: Vec<f32>,
+}
+
+impl RoadColumns {
+    /// The tables of `width` output columns of a street read-out.
+    fn make(&mut self, v: &RoadView, frame: &FrameSetup<'_>, width: u32) {
+        self.xr.clear();
+        self.wall.clear();
+        self.z_wall.clear();
+        self.height.clear();
+        for k in 0..3 {
+            self.facade[k].clear();
+            self.shop[k].clear();
+        }
+        self.glass_along.clear();
+        self.window_along.clear();
+        self.fy.clear();
+        self.haze.clear();
+        for ox in 0..width {
+            let c = road_column(v, frame.f, frame.x_of(ox));
+            self.xr.push(c.xr);
+            self.wall.push(if c.wall { 1.0 } else { 0.0 });
+            self.z_wall.push(c.z_wall);
+            self.height.push(c.height);
+            for k in 0..3 {
+                self.facade[k].push(c.facade[k]);
+                self.shop[k].push(c.shop[k]);
+            }
+            self.glass_along.push(c.glass_along);
+            self.window_along.push(c.window_along);
+            self.fy.push(c.fy);
+            self.haze.push(c.haze);
+        }
+    }
+}
+
 /// The column tables, kept between calls so that a stream of frames allocates nothing.
 #[derive(Debug, Default)]
 pub(crate) struct Columns {
     pitch: PitchColumns,
-    road: Vec<RoadColumn>,
+    road: RoadColumns,
 }
 
 /// What [`Scene::fill`] draws.
@@ -133,8 +185,7 @@ impl Scene {
                 Tables::Pitch(&columns.pitch)
             }
             View::Road(v) => {
-                columns.road.clear();
-                columns.road.extend((0..width).map(|ox| road_column(&v, frame.f, frame.x_of(ox))));
+                columns.road.make(&v, &frame, width);
                 Tables::Road(v, &columns.road)
             }
         };
@@ -164,7 +215,7 @@ impl Scene {
 #[derive(Clone, Copy)]
 enum Tables<'a> {
     Pitch(&'a PitchColumns),
-    Road(RoadView, &'a [RoadColumn]),
+    Road(RoadView, &'a RoadColumns),
 }
 
 impl PitchColumns {
@@ -232,7 +283,7 @@ fn fill_row(
     let mut row = frame.row(oy);
     let width = match tables {
         Tables::Pitch(p) => p.x.len(),
-        Tables::Road(_, cols) => cols.len(),
+        Tables::Road(_, cols) => cols.xr.len(),
     };
     let objects = what != Fill::Background && row.n_items > 0;
     if objects {
@@ -243,8 +294,8 @@ fn fill_row(
     }
     let mut bg = match (tables, &row.bg) {
         (Tables::Pitch(p), RowBackground::Pitch(r)) => RowFill::Pitch(PitchRow::new(r, p, cells)),
-        (Tables::Road(v, _), RowBackground::Road(r)) => {
-            RowFill::Road(Ground::new(&v, r.f, r.ground_z, r.haze))
+        (Tables::Road(v, cols), RowBackground::Road(r)) => {
+            RowFill::Road(Ground::new(&v, r.f, r.ground_z, r.haze).with_cells(&v, cols, cells))
         }
         _ => return 0,
     };
@@ -260,7 +311,7 @@ fn fill_row(
                     st.chunk(r, p, cells, start, n, scratch);
                 }
                 (RowFill::Road(g), RowBackground::Road(r), Tables::Road(v, cols)) => {
-                    road_chunk(r, g, &v, &cols[start..start + n], &mut scratch.rgb);
+                    road_chunk(r, g, cells, &v, (cols, start, n), scratch);
                 }
                 _ => {}
             }
@@ -587,78 +638,78 @@ fn road_column(v: &RoadView, f: f32, x: f32) -> RoadColumn {
     col
 }
 
-/// The street background of the columns `cols` (one chunk) of row `r` into `rgb`.
+/// The street background of columns `start..start + n` of row `r` into `scratch.rgb`, four
+/// pixels at a time ([`lanes`]): each lane takes the branch of the per-pixel function
+/// ([`RoadRow::colour`]) by a select, and a kind of surface is computed only for groups of
+/// four that show it.
 #[inline(never)]
 fn road_chunk(
     r: &RoadRow,
-    ground: &mut Ground,
+    g: &Ground,
+    cells: &Cells,
     v: &RoadView,
-    cols: &[RoadColumn],
-    rgb: &mut Planes,
+    (cols, start, n): (&RoadColumns, usize, usize),
+    scratch: &mut Scratch,
 ) {
+    let end = start + n;
     let ground_z = r.ground_z;
-    let below = r.y - v.horizon;
-    for (i, col) in cols.iter().enumerate() {
-        let c = 'pixel: {
-            if col.wall && col.z_wall < ground_z {
-                let y_m = CAMERA_HEIGHT - below * col.z_wall / v.focal;
-                // The per-pixel function's own test, NaN and all.
-                #[allow(clippy::neg_cmp_op_on_partial_ord)]
-                if !(y_m > col.height) {
-                    break 'pixel wall(col, y_m);
-                }
-                if ground_z.is_infinite() {
-                    break 'pixel r.sky;
-                }
-            }
-            if ground_z.is_finite() { ground.colour(v, col.xr) } else { r.sky }
-        };
-        (rgb[0][i], rgb[1][i], rgb[2][i]) = (c[0], c[1], c[2]);
-    }
-}
-
-/// `f32::floor`, inlined: the same value for every input (without SSE4.1, `floor` is a
-/// library call, and the street's periodic patterns take two per pixel).
-#[inline(always)]
-fn floor_exact(v: f32) -> f32 {
-    if v.abs() < 8_388_608.0 {
-        // |v| < 2^23: the truncation is exact; step down below a negative fraction. The
-        // sign is v's (floor(-0.0) is -0.0, floor(-0.5) is -1).
-        let t = v as i32 as f32;
-        (if t > v { t - 1.0 } else { t }).copysign(v)
-    } else {
-        v // an integer already, infinite or NaN
-    }
-}
-
-/// [`periodic_box`] with [`floor_exact`]: the same value for every input.
-#[inline(always)]
-fn periodic(z: f32, period: f32, on: f32, f: f32) -> f32 {
-    let cumulative = |z: f32| {
-        let k = floor_exact(z / period);
-        k * on + (z - k * period).min(on)
+    let below = F4::splat(r.y - v.horizon);
+    let (focal, lateral, z_rel) = (F4::splat(v.focal), F4::splat(v.lateral), F4::splat(g.z_rel));
+    let (meets_wall, z_wall) = (&cols.wall[start..end], &cols.z_wall[start..end]);
+    let (height, xr) = (&cols.height[start..end], &cols.xr[start..end]);
+    let sky = [F4::splat(r.sky[0]), F4::splat(r.sky[1]), F4::splat(r.sky[2])];
+    let blend = |m: F4, a: [F4; 3], b: [F4; 3]| {
+        [m.blend(a[0], b[0]), m.blend(a[1], b[1]), m.blend(a[2], b[2])]
     };
-    if f <= 1e-6 {
-        return if z - floor_exact(z / period) * period < on { 1.0 } else { 0.0 };
+    for k in (0..n).step_by(4) {
+        let zw = lanes::load(z_wall, k);
+        let y_m = F4::splat(CAMERA_HEIGHT) - below * zw / focal;
+        // The per-pixel function's own tests, NaN and all.
+        let meets =
+            lanes::load(meets_wall, k).cmp_gt(F4::splat(0.5)) & zw.cmp_lt(F4::splat(ground_z));
+        let on_wall = y_m.cmp_gt(lanes::load(height, k)).blend(F4::ZERO, meets);
+        let mut c = sky;
+        if ground_z.is_finite() {
+            let x = lanes::load(xr, k) * z_rel / focal + lateral;
+            let road = x.abs().cmp_lt(F4::splat(ROAD_HALF_WIDTH));
+            let ground = lanes::not(on_wall);
+            if (road & ground).any() {
+                c = blend(road & ground, g.road(cells, x), c);
+            }
+            if (lanes::not(road) & ground).any() {
+                c = blend(lanes::not(road) & ground, g.pavement(x), c);
+            }
+        }
+        if on_wall.any() {
+            c = blend(on_wall, wall(cols, start + k, y_m), c);
+        }
+        for (plane, c) in scratch.rgb.iter_mut().zip(c) {
+            lanes::store(&mut plane[..n], k, c);
+        }
     }
-    if f >= 4.0 * period {
-        return on / period;
-    }
-    ((cumulative(z + 0.5 * f) - cumulative(z - 0.5 * f)) / f).clamp(0.0, 1.0)
 }
 
-/// A building front's colour at height `y_m` (m) in column `col`.
-#[inline]
-fn wall(col: &RoadColumn, y_m: f32) -> Rgb {
-    let mut c = col.facade;
-    if y_m < 3.2 {
-        let glass = col.glass_along * periodic(y_m - 0.3, 10.0, 2.4, col.fy);
-        c = mix(col.shop, GLASS, glass);
-    } else if y_m < col.height - 1.0 {
-        let window = col.window_along * periodic(y_m - 3.8, 3.2, 1.6, col.fy);
-        c = mix(col.facade, GLASS, window);
-    }
-    mix(c, HAZE, col.haze)
+/// The building fronts of columns `a..a + 4` at heights `y_m`: [`RoadRow::wall`]'s shop glass,
+/// windows or plain facade, chosen per lane.
+#[inline(always)]
+fn wall(cols: &RoadColumns, a: usize, y_m: F4) -> [F4; 3] {
+    let shop = y_m.cmp_lt(F4::splat(3.2));
+    let windows = y_m.cmp_lt(lanes::load(&cols.height, a) - F4::ONE);
+    let offset = shop.blend(F4::splat(0.3), F4::splat(3.8));
+    let period = shop.blend(F4::splat(10.0), F4::splat(3.2));
+    let on = shop.blend(F4::splat(2.4), F4::splat(1.6));
+    let along = shop.blend(lanes::load(&cols.glass_along, a), lanes::load(&cols.window_along, a));
+    let t = along * lanes::periodic(y_m - offset, period, on, lanes::load(&cols.fy, a));
+    // A plain facade (above the windows) mixes in nothing: `facade + (GLASS - facade) × 0` is
+    // the facade itself.
+    let t = (shop | windows).blend(t, F4::ZERO);
+    let (s, f) = (&cols.shop, &cols.facade);
+    let base = [
+        shop.blend(lanes::load(&s[0], a), lanes::load(&f[0], a)),
+        shop.blend(lanes::load(&s[1], a), lanes::load(&f[1], a)),
+        shop.blend(lanes::load(&s[2], a), lanes::load(&f[2], a)),
+    ];
+    lanes::mix(lanes::mix(base, GLASS, t), HAZE, lanes::load(&cols.haze, a))
 }
 
 /// What the road surface seen in one row depends on.
@@ -693,33 +744,70 @@ impl Ground {
         }
     }
 
-    /// The road's wear noise at `x` (half-metre cells), with the row's cell corners hashed
-    /// once per cell.
-    #[inline]
-    fn noise(&mut self, x: f32) -> f32 {
-        let ix = floor_i32(x);
-        self.noise.at(ix, x - ix as f32)
+    /// The same, with the wear noise's cells that this row's road can show hashed into
+    /// `cells` (at most 28: the road is 14 m wide, a cell half a metre; fewer where the
+    /// columns see less of it).
+    fn with_cells(self, v: &RoadView, cols: &RoadColumns, cells: &mut Cells) -> Self {
+        if self.z_rel.is_finite() {
+            // Ground `x` grows with the column: the first and last columns bound every cell.
+            let cell = |xr: f32| {
+                let x = xr * self.z_rel / v.focal + v.lateral;
+                let lim = 2.0 * ROAD_HALF_WIDTH;
+                floor_i32((x * 2.0).clamp(-lim, lim - 1.0))
+            };
+            let (first, last) = (cols.xr.first(), cols.xr.last());
+            if let (Some(&a), Some(&b)) = (first, last) {
+                let covered = cells.cover(self.noise.seed, self.noise.row, (cell(a), cell(b)));
+                debug_assert!(covered, "a street row needs at most 28 noise cells");
+            }
+        }
+        self
     }
 
-    #[inline]
-    fn colour(&mut self, v: &RoadView, xr: f32) -> Rgb {
-        let xm = xr * self.z_rel / v.focal + v.lateral;
-        let fx = self.fx;
-        let ax = xm.abs();
-        let c = if ax < ROAD_HALF_WIDTH {
-            let n = self.noise(xm * 2.0);
-            let grain = 0.025 * n * self.grain_x * self.grain_z;
-            let c = [ASPHALT[0] + grain, ASPHALT[1] + grain, ASPHALT[2] + grain];
-            let edge = strip_coverage(ax - (ROAD_HALF_WIDTH - 0.25), 0.08, fx);
-            let centre = strip_coverage(xm, 0.07, fx) * self.centre_along;
-            mix(c, MARKING, edge.max(centre))
-        } else {
-            let kerb = strip_coverage(ax - ROAD_HALF_WIDTH - 0.1, 0.1, fx);
-            let joints = self.joints_along - 0.2 * periodic(xm, 0.8, 0.05, fx);
-            let p = [PAVEMENT[0] * joints, PAVEMENT[1] * joints, PAVEMENT[2] * joints];
-            mix(p, [0.72, 0.72, 0.70], kerb)
-        };
-        mix(c, HAZE, self.haze)
+    /// The road surface at ground `x` of four pixels: [`RoadRow::ground`]'s asphalt with its
+    /// wear noise (from the row's cell table), kerb lines and centre line.
+    #[inline(always)]
+    fn road(&self, cells: &Cells, x: F4) -> [F4; 3] {
+        let fx = F4::splat(self.fx);
+        let ax = x.abs();
+        let gx = x * F4::splat(2.0);
+        // `floor_i32`: truncation, one less below a negative fraction.
+        let t = F4::from_i32x4(gx.fast_trunc_int());
+        let cell = t.cmp_gt(gx).blend(t - F4::ONE, t);
+        let tx = gx - cell;
+        let index = (cell - F4::splat(cells.first as f32)).fast_trunc_int().to_array();
+        let mut q = [[0.0f32; 4]; 4];
+        for (lane, &i) in index.iter().enumerate() {
+            // Always covered (`Ground::with_cells`) where the lane is road; the bounds only
+            // keep other lanes in the table.
+            let (a, ba, c, dc) = cells.corners[(i.max(0) as usize).min(MAX_CELLS - 1)];
+            (q[0][lane], q[1][lane], q[2][lane], q[3][lane]) = (a, ba, c, dc);
+        }
+        let [a, ba, c, dc] = [F4::new(q[0]), F4::new(q[1]), F4::new(q[2]), F4::new(q[3])];
+        let top = a + ba * tx;
+        let bot = c + dc * tx;
+        let noise = top + (bot - top) * F4::splat(self.noise.fy);
+        let grain = F4::splat(0.025) * noise * F4::splat(self.grain_x) * F4::splat(self.grain_z);
+        let edge = lanes::strip_coverage(ax - F4::splat(ROAD_HALF_WIDTH - 0.25), 0.08, fx);
+        let centre = lanes::strip_coverage(x, 0.07, fx) * F4::splat(self.centre_along);
+        let asphalt = |k: usize| F4::splat(ASPHALT[k]) + grain;
+        let asphalt = [asphalt(0), asphalt(1), asphalt(2)];
+        let c = lanes::mix(asphalt, MARKING, edge.max(centre));
+        lanes::mix(c, HAZE, F4::splat(self.haze))
+    }
+
+    /// The pavement at ground `x` of four pixels: [`RoadRow::ground`]'s slabs, their joints
+    /// and the kerb.
+    #[inline(always)]
+    fn pavement(&self, x: F4) -> [F4; 3] {
+        let fx = F4::splat(self.fx);
+        let ax = x.abs();
+        let kerb = lanes::strip_coverage(ax - F4::splat(ROAD_HALF_WIDTH) - F4::splat(0.1), 0.1, fx);
+        let periodic = lanes::periodic(x, F4::splat(0.8), F4::splat(0.05), fx);
+        let joints = F4::splat(self.joints_along) - F4::splat(0.2) * periodic;
+        let p = |k: usize| F4::splat(PAVEMENT[k]) * joints;
+        let p = [p(0), p(1), p(2)];
+        lanes::mix(lanes::mix(p, [0.72, 0.72, 0.70], kerb), HAZE, F4::splat(self.haze))
     }
 }
 
@@ -863,42 +951,6 @@ mod tests {
         }
         for v in vals {
             assert_eq!(byte(v), u32::from(super::super::to_u8(v)), "{v}");
-        }
-    }
-
-    #[test]
-    fn the_inlined_floor_is_floor() {
-        let mut vals = vec![
-            0.0f32,
-            -0.0,
-            0.5,
-            -0.5,
-            1.0,
-            -1.0,
-            1.5,
-            -1.5,
-            8_388_607.5,
-            -8_388_607.5,
-            8_388_608.0,
-            -8_388_609.0,
-            1e20,
-            -1e20,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-            0.999_999_94,
-            -0.999_999_94,
-        ];
-        let mut h = 1u32;
-        for _ in 0..100_000 {
-            h = crate::hash::lattice_finish(h.wrapping_add(0x9e37_79b9));
-            vals.push(f32::from_bits(h));
-            vals.push((h as f32 / u32::MAX as f32 - 0.5) * 2000.0);
-        }
-        for v in vals {
-            let (a, b) = (v.floor(), floor_exact(v));
-            assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{v}: {a} vs {b}");
         }
     }
 
