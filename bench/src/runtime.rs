@@ -71,7 +71,8 @@ struct Args {
     /// Inputs for the policy timing (the first recorded test vector).
     #[arg(long, default_value = "models/policy/parity/tracking")]
     policy_inputs: PathBuf,
-    /// Runs of the per-operator profile of the first detector, per thread count (0: skip).
+    /// Runs of the per-operator profiles (the first detector, and the ROI encoder), per thread
+    /// count (0: skip).
     #[arg(long, default_value_t = 10)]
     profile_runs: usize,
 }
@@ -98,7 +99,7 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
         .input_fact(0)?
         .shape
         .as_concrete()
-        .context("the detector's input shape is not static")?
+        .context("the model's input shape is not static")?
         .to_vec();
     let input = Tensor::from(tract_ndarray::ArrayD::<f32>::from_elem(shape, 0.5)).into_tvalue();
     let mut state = plan.spawn()?;
@@ -133,6 +134,39 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
     }
     by_op.sort_by(|a, b| b.ms.total_cmp(&a.ms));
     Ok((by_op, total * 1e3 / runs as f64))
+}
+
+/// Prints the per-operator table of `model` (what `profile_ops` measures) for each thread
+/// count, one column pair per count.
+fn print_profile(what: &str, model: &Path, threads: &[usize], runs: usize) -> anyhow::Result<()> {
+    println!(
+        "\nwhere tract spends the {what}'s time (per operator kind, every node timed, mean of {runs} runs on a constant input; the per-node timing adds a little)\n"
+    );
+    let mut profiles = Vec::new();
+    for &t in threads {
+        eprintln!("profiling the {what}'s operators on {t} thread(s) ...");
+        profiles.push((t, profile_ops(model, t, runs)?));
+    }
+    let head: Vec<String> =
+        profiles.iter().map(|(t, _)| format!("{t} thread(s) ms | share")).collect();
+    println!("| operator | nodes | {} |", head.join(" | "));
+    println!("| --- | ---: |{}", " ---: | ---: |".repeat(profiles.len()));
+    if let Some((_, (first, _))) = profiles.first() {
+        for o in first {
+            let cells: Vec<String> = profiles
+                .iter()
+                .map(|(_, (ops, total))| {
+                    let ms = ops.iter().find(|x| x.op == o.op).map_or(0.0, |x| x.ms);
+                    format!("{ms:.2} | {:.0} %", 100.0 * ms / total)
+                })
+                .collect();
+            println!("| {} | {} | {} |", o.op, o.nodes, cells.join(" | "));
+        }
+    }
+    let totals: Vec<String> =
+        profiles.iter().map(|(_, (_, t))| format!("{t:.1} | 100 %")).collect();
+    println!("| whole run | | {} |", totals.join(" | "));
+    Ok(())
 }
 
 /// The file name of a model path, for the tables (the whole path when it has none).
@@ -800,34 +834,12 @@ fn main() -> anyhow::Result<()> {
     if args.profile_runs > 0
         && let Some((model, _, _, f)) = detectors.first()
     {
-        println!(
-            "\nwhere tract spends the {}x{} detector's time (per operator kind, every node timed, mean of {} runs on a constant input; the per-node timing adds a little)\n",
-            f.input_width, f.input_height, args.profile_runs
-        );
-        let mut profiles = Vec::new();
-        for &threads in &args.threads {
-            eprintln!("profiling the detector's operators on {threads} thread(s) ...");
-            profiles.push((threads, profile_ops(model, threads, args.profile_runs)?));
-        }
-        let head: Vec<String> =
-            profiles.iter().map(|(t, _)| format!("{t} thread(s) ms | share")).collect();
-        println!("| operator | nodes | {} |", head.join(" | "));
-        println!("| --- | ---: |{}", " ---: | ---: |".repeat(profiles.len()));
-        if let Some((_, (first, _))) = profiles.first() {
-            for o in first {
-                let cells: Vec<String> = profiles
-                    .iter()
-                    .map(|(_, (ops, total))| {
-                        let ms = ops.iter().find(|x| x.op == o.op).map_or(0.0, |x| x.ms);
-                        format!("{ms:.2} | {:.0} %", 100.0 * ms / total)
-                    })
-                    .collect();
-                println!("| {} | {} | {} |", o.op, o.nodes, cells.join(" | "));
-            }
-        }
-        let totals: Vec<String> =
-            profiles.iter().map(|(_, (_, t))| format!("{t:.1} | 100 %")).collect();
-        println!("| whole run | | {} |", totals.join(" | "));
+        let what = format!("{}x{} detector", f.input_width, f.input_height);
+        print_profile(&what, model, &args.threads, args.profile_runs)?;
+    }
+    if args.profile_runs > 0 && args.roi_encoder.is_file() {
+        // The encoder is the furthest from its target (1.5x of onnxruntime): its operators too.
+        print_profile("ROI encoder", &args.roi_encoder, &args.threads, args.profile_runs)?;
     }
     if args.delay_seconds > 0 {
         println!(
