@@ -96,13 +96,15 @@ def transport():
     out = run([REL / "fovea-bench-transport"], "transport")
     rows = []
     for line in out.splitlines():
-        m = re.match(r"^\s*([0-9.]+ ?[KMG]i?B)\s*\|\s*([0-9.]+)\s+([0-9.]+)\s*\|\s*([0-9.]+)\s+"
-                     r"([0-9.]+)\s*\|\s*([0-9.]+)\s+([0-9.]+)\s*\|\s*([0-9.]+)x\s+([0-9.]+)x", line)
+        pair = r"\s*\|\s*([0-9.]+)\s+([0-9.]+)"
+        m = re.match(r"^\s*([0-9.]+ ?[KMG]i?B)" + pair * 4 + r"\s*\|\s*([0-9.]+)x\s+([0-9.]+)x",
+                     line)
         if m:
             v = [float(x) for x in m.groups()[1:]]
             rows.append({"size": m.group(1), "handoff_p50": v[0], "handoff_p99": v[1],
-                         "written_p50": v[2], "written_p99": v[3], "socket_p50": v[4],
-                         "socket_p99": v[5], "ratio_p50": v[6], "ratio_p99": v[7]})
+                         "polled_p50": v[2], "polled_p99": v[3],
+                         "written_p50": v[4], "written_p99": v[5], "socket_p50": v[6],
+                         "socket_p99": v[7], "ratio_p50": v[8], "ratio_p99": v[9]})
     if not rows:
         sys.exit("fovea-bench-transport printed no rows")
     return {"rows": rows, "header": out.splitlines()[0]}
@@ -306,8 +308,14 @@ def page(res, prev_ttff):
                  "≤ 1.5×", f"{worst / small['handoff_p50']:.2f}× ({worst:.1f} / "
                  f"{small['handoff_p50']:.1f} µs)", worst <= 1.5 * small["handoff_p50"]))
     p99 = max(r["handoff_p99"] for r in upto24)
-    rows.append(("transport: iceoryx2 p99, every size up to 24 MiB", "≤ 100 µs", f"{p99:.1f} µs",
+    rows.append(("transport: iceoryx2 p99, every size up to 24 MiB, receiver sleeping on the "
+                 "frame event (`next`, as fovea's clients wait)", "≤ 100 µs", f"{p99:.1f} µs",
                  p99 <= 100))
+    polled = max(r["polled_p99"] for r in upto24)
+    rows.append(("transport: iceoryx2 p99, every size up to 24 MiB, receiver polling "
+                 "(`next_polling`, a core spinning)", "≤ 100 µs", f"{polled:.1f} µs (p50 "
+                 f"{min(r['polled_p50'] for r in upto24):.1f}–"
+                 f"{max(r['polled_p50'] for r in upto24):.1f} µs)", polled <= 100))
     if r24:
         rows.append(("transport: Unix socket / iceoryx2 at 24 MiB (p50)", "≥ 200×",
                      f"{r24['ratio_p50']:.0f}×", r24["ratio_p50"] >= 200))
@@ -381,16 +389,21 @@ def page(res, prev_ttff):
     w("`target/release/fovea-bench-transport`: two processes, one frame in flight; the sender "
       "stamps CLOCK_MONOTONIC just before the hand-off, the receiver when the whole frame is "
       "available to it. *Hand-off*: iceoryx2 with the payload left unwritten (the hand-off "
-      "alone); *after write*: every byte written just before the send, as a driver does; "
+      "alone), the receiver sleeping on the frame event as fovea's clients do (`next`); "
+      "*polled*: the same hand-off to a receiver polling on a core of its own "
+      "(`next_polling`), which takes the kernel's wake-up of a sleeping thread out: what is "
+      "left is the transport; *after write*: every byte written just before the send, as a "
+      "driver does, the receiver sleeping; "
       "*socket*: a Unix stream socket (two copies through the kernel). Sizes are measured in "
       "rounds that take them in turn. 36 MiB is the 200 MP profile's 4096×3072 RGB frame "
       "(37.7 MB). µs.")
     w("")
-    w("| payload | hand-off p50 | p99 | after write p50 | p99 | socket p50 | p99 | "
-      "socket / hand-off p50 | p99 |")
-    w("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    w("| payload | hand-off p50 | p99 | polled p50 | p99 | after write p50 | p99 | socket p50 | "
+      "p99 | socket / hand-off p50 | p99 |")
+    w("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in tr["rows"]:
         w(f"| {r['size']} | {r['handoff_p50']:.1f} | {r['handoff_p99']:.1f} | "
+          f"{r['polled_p50']:.1f} | {r['polled_p99']:.1f} | "
           f"{r['written_p50']:.1f} | {r['written_p99']:.1f} | {r['socket_p50']:.1f} | "
           f"{r['socket_p99']:.1f} | {r['ratio_p50']:.0f}× | {r['ratio_p99']:.0f}× |")
     w("")

@@ -9,7 +9,9 @@
 //! when the whole frame is available to it (iceoryx2: the sample is received after the event
 //! woke it; socket: `read_exact` of the payload into a preallocated buffer returned) and
 //! reports the difference on a pipe, which is also the pacing: one frame in flight at a time.
-//! The receiver sleeps (event / blocking read); nothing busy-waits.
+//! The receiver sleeps (event / blocking read), except in one iceoryx2 run per size where it
+//! polls on its own core (`next_polling`): the hand-off without the kernel waking a sleeping thread,
+//! which is most of the sleeping receiver's latency and all of its tail on a busy VM.
 //!
 //! iceoryx2 runs twice per size: the payload left unwritten (the loan is not zero-filled
 //! either), which is the hand-off alone, and the payload written just before the send, as a
@@ -105,16 +107,34 @@ fn camera_for(size: usize) -> anyhow::Result<CameraName> {
 // ------------------------------------------------------------------------------------------
 // Children.
 
-fn child_iceoryx2(config: &Path, size: usize, count: usize) -> anyhow::Result<()> {
+/// How the iceoryx2 receiver waits for a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Receive {
+    /// Sleeps on the frame event (`FrameSubscriber::next`), as fovea's clients do.
+    Sleep,
+    /// Polls on its own core (`FrameSubscriber::next_polling`): the hand-off without the
+    /// kernel's wake-up of a sleeping thread.
+    Poll,
+}
+
+/// The next frame of `sub`, waiting as `how` says; an error after 5 s without one.
+fn receive(sub: &fovea_shm::FrameSubscriber, how: Receive) -> anyhow::Result<fovea_shm::Frame> {
+    let limit = Duration::from_secs(5);
+    let frame = match how {
+        Receive::Sleep => sub.next(limit)?,
+        Receive::Poll => sub.next_polling(limit, limit)?,
+    };
+    frame.context("iceoryx2 child: no frame within 5 s")
+}
+
+fn child_iceoryx2(config: &Path, size: usize, count: usize, how: Receive) -> anyhow::Result<()> {
     let shm = Shm::new("bench_rx", &ShmConfig::from_file(config))?;
     let sub = shm.frame_subscriber(&camera_for(size)?, Topic::Roi)?;
     let mut out = std::io::stdout().lock();
     writeln!(out, "ready")?;
     out.flush()?;
     for _ in 0..count {
-        let Some(frame) = sub.next(Duration::from_secs(5))? else {
-            bail!("iceoryx2 child: no frame within 5 s");
-        };
+        let frame = receive(&sub, how)?;
 
         let t1 = monotonic_ns();
         let (h, px) = frame.parts();
@@ -197,11 +217,12 @@ fn run_iceoryx2(
     size: usize,
     warmup: usize,
     iterations: usize,
-    write: Write,
+    (write, how): (Write, Receive),
 ) -> anyhow::Result<Vec<u64>> {
     let shm = Shm::new("bench_tx", &ShmConfig::from_file(config))?;
     let publisher = shm.frame_publisher(&camera_for(size)?, Topic::Roi, Qos::frames(1), size)?;
-    let mut child = ChildProc::spawn("iceoryx2", config, size, warmup + iterations)?;
+    let kind = if how == Receive::Poll { "iceoryx2-poll" } else { "iceoryx2" };
+    let mut child = ChildProc::spawn(kind, config, size, warmup + iterations)?;
     if child.line()? != "ready" {
         bail!("iceoryx2 receiver did not start");
     }
@@ -258,8 +279,8 @@ fn run_socket(
     Ok(out)
 }
 
-/// Latencies (ns) of one size: hand-off, after write, socket.
-type Latencies = (Vec<u64>, Vec<u64>, Vec<u64>);
+/// Latencies (ns) of one size: hand-off, hand-off to a polling receiver, after write, socket.
+type Latencies = (Vec<u64>, Vec<u64>, Vec<u64>, Vec<u64>);
 
 fn pct(v: &mut [u64], p: f64) -> f64 {
     v.sort_unstable();
@@ -274,7 +295,8 @@ fn main() -> anyhow::Result<()> {
         let size = args.size.context("--size")?;
         let count = args.count.context("--count")?;
         return match kind.as_str() {
-            "iceoryx2" => child_iceoryx2(endpoint, size, count),
+            "iceoryx2" => child_iceoryx2(endpoint, size, count, Receive::Sleep),
+            "iceoryx2-poll" => child_iceoryx2(endpoint, size, count, Receive::Poll),
             "socket" => child_socket(endpoint, size, count),
             other => bail!("unknown child kind {other}"),
         };
@@ -292,32 +314,35 @@ fn main() -> anyhow::Result<()> {
         args.warmup
     );
     println!(
-        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
-        "payload", "hand-off", "", "after write", "", "socket", "", "ratio", ""
+        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
+        "payload", "hand-off", "", "polled", "", "after write", "", "socket", "", "ratio", ""
     );
     println!(
-        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
-        "", "p50", "p99", "p50", "p99", "p50", "p99", "p50", "p99"
+        "{:>8} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>10} {:>10} | {:>9} {:>9}",
+        "", "p50", "p99", "p50", "p99", "p50", "p99", "p50", "p99", "p50", "p99"
     );
-    println!("{}", "-".repeat(106));
+    println!("{}", "-".repeat(130));
     // The frames of each size are measured in rounds that take the sizes in turn, so that the
     // machine's drifting wake-up floor is spread over all sizes instead of looking like a
     // size effect (each round: its own processes, its own warm-up).
     let rounds = args.rounds.clamp(1, args.iterations);
     let mut results: Vec<anyhow::Result<Latencies>> =
-        sizes.iter().map(|_| Ok((Vec::new(), Vec::new(), Vec::new()))).collect();
+        sizes.iter().map(|_| Ok((Vec::new(), Vec::new(), Vec::new(), Vec::new()))).collect();
     for round in 0..rounds {
         let n = args.iterations / rounds + usize::from(round < args.iterations % rounds);
         for (&size, result) in sizes.iter().zip(results.iter_mut()) {
-            let Ok((a, w, b)) = result else { continue };
+            let Ok((a, p, w, b)) = result else { continue };
             eprintln!("round {}/{rounds}: measuring {} ...", round + 1, human(size));
-            let step = run_iceoryx2(config, size, args.warmup, n, Write::None).and_then(|x| {
-                let y = run_iceoryx2(config, size, args.warmup, n, Write::Fill)?;
-                Ok((x, y, run_socket(dir.path(), size, args.warmup, n)?))
+            let iceoryx2 = |mode| run_iceoryx2(config, size, args.warmup, n, mode);
+            let step = iceoryx2((Write::None, Receive::Sleep)).and_then(|x| {
+                let polled = iceoryx2((Write::None, Receive::Poll))?;
+                let y = iceoryx2((Write::Fill, Receive::Sleep))?;
+                Ok((x, polled, y, run_socket(dir.path(), size, args.warmup, n)?))
             });
             match step {
-                Ok((x, y, z)) => {
+                Ok((x, q, y, z)) => {
                     a.extend(x);
+                    p.extend(q);
                     w.extend(y);
                     b.extend(z);
                 }
@@ -328,12 +353,13 @@ fn main() -> anyhow::Result<()> {
     let mut failures = Vec::new();
     for (size, result) in sizes.into_iter().zip(results) {
         match result {
-            Ok((mut a, mut w, mut b)) => {
+            Ok((mut a, mut p, mut w, mut b)) => {
                 let (a50, a99, b50, b99) =
                     (pct(&mut a, 0.5), pct(&mut a, 0.99), pct(&mut b, 0.5), pct(&mut b, 0.99));
+                let (p50, p99) = (pct(&mut p, 0.5), pct(&mut p, 0.99));
                 let (w50, w99) = (pct(&mut w, 0.5), pct(&mut w, 0.99));
                 println!(
-                    "{:>8} | {a50:>10.1} {a99:>10.1} | {w50:>10.1} {w99:>10.1} | {b50:>10.1} {b99:>10.1} | {:>8.1}x {:>8.1}x",
+                    "{:>8} | {a50:>10.1} {a99:>10.1} | {p50:>10.1} {p99:>10.1} | {w50:>10.1} {w99:>10.1} | {b50:>10.1} {b99:>10.1} | {:>8.1}x {:>8.1}x",
                     human(size),
                     b50 / a50,
                     b99 / a99
@@ -346,7 +372,7 @@ fn main() -> anyhow::Result<()> {
         }
     }
     println!(
-        "hand-off: iceoryx2 with the payload unwritten; after write: every byte written just before the send"
+        "hand-off: iceoryx2 with the payload unwritten, the receiver sleeping on the frame event; polled: the same, the receiver polling (next_polling: no kernel wake-up); after write: every byte written just before the send, the receiver sleeping"
     );
     println!(
         "ratio = socket latency / iceoryx2 hand-off latency (higher: shared memory is faster)"

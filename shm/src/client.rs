@@ -798,6 +798,32 @@ impl FrameSubscriber {
         wait_for(&self.listener, &self.name, timeout, || self.try_next())
     }
 
+    /// The next frame, polling for up to `poll` before sleeping like [`next`](Self::next)
+    /// for the rest of `timeout`. For a client on a core of its own that cannot afford the
+    /// kernel's wake-up of a sleeping thread (tens of µs on a VM, and all of the tail: see
+    /// `fovea-bench-transport`'s "polled" columns); the core spins meanwhile.
+    ///
+    /// # Errors
+    /// [`ShmError::Transfer`].
+    pub fn next_polling(
+        &self,
+        poll: Duration,
+        timeout: Duration,
+    ) -> Result<Option<Frame>, ShmError> {
+        let start = std::time::Instant::now();
+        let poll = poll.min(timeout);
+        loop {
+            if let Some(frame) = self.try_next()? {
+                return Ok(Some(frame));
+            }
+            let spent = start.elapsed();
+            if spent >= poll {
+                return self.next(timeout.saturating_sub(spent));
+            }
+            std::hint::spin_loop();
+        }
+    }
+
     /// The newest frame, discarding older queued ones; waits like [`next`](Self::next) when
     /// none is queued. Returns the frame and how many older ones were skipped.
     ///

@@ -87,6 +87,39 @@ fn frames_plans_and_stats_round_trip() {
     }
     assert!(matches!(publisher.loan(1001), Err(ShmError::TooLarge { .. })));
 
+    // Polling: nothing sent, so it polls, then sleeps, for the whole timeout; a frame sent
+    // while another client polls is returned to it (iceoryx2's ports stay on their thread).
+    let t = Instant::now();
+    assert!(
+        sub.next_polling(Duration::from_millis(20), Duration::from_millis(50)).unwrap().is_none()
+    );
+    assert!(t.elapsed() >= Duration::from_millis(40));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let poller = {
+        let (cfg, cam) = (cfg.clone(), cam.clone());
+        std::thread::spawn(move || {
+            let shm = Shm::new("poller", &cfg).unwrap();
+            let sub = shm.frame_subscriber(&cam, Topic::Roi).unwrap();
+            ready_tx.send(()).unwrap();
+            // The history a late subscriber gets comes first.
+            loop {
+                let frame = sub.next_polling(Duration::from_secs(1), Duration::from_secs(2));
+                let seq = frame.unwrap().expect("the polled frame").header().sequence;
+                if seq == 7 {
+                    return seq;
+                }
+            }
+        })
+    };
+    ready_rx.recv_timeout(Duration::from_secs(5)).unwrap();
+    publisher.update_connections().unwrap();
+    std::thread::sleep(Duration::from_millis(5));
+    let mut loan = publisher.loan(10).unwrap();
+    loan.header_mut().sequence = 7;
+    loan.send().unwrap();
+    assert_eq!(poller.join().unwrap(), 7);
+    assert_eq!(sub.next(Duration::from_secs(1)).unwrap().unwrap().header().sequence, 7);
+
     // Latest-wins: two queued frames, `latest` returns the newer and skips one.
     for seq in 10..12u64 {
         let mut loan = publisher.loan(10).unwrap();
