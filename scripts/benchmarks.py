@@ -44,6 +44,7 @@ CONFIGS = [
     ("low-latency", "configs/low-latency.toml"),
     ("learned", "configs/learned.toml"),
     ("200 MP", "configs/sensor-200mp.toml"),
+    ("small objects", "configs/small-objects.toml"),
 ]
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -371,8 +372,10 @@ def page(res, prev_ttff):
                      f"{c.get('median frames')} (max {c.get('max frames')})",
                      med is not None and med <= 2))
     for d in dm:
-        # The target is the detector's: configurations without one plan on a script.
-        if d["control_delay_p50"] is not None and d["detector_p50_ms"]:
+        # The target is the detector's: configurations without one plan on a script, and the
+        # small-objects profile runs the stride-4 detector, which the target does not name.
+        if (d["control_delay_p50"] is not None and d["detector_p50_ms"]
+                and "small-objects" not in d["config"]):
             rows.append((f"control delay (`fovea stat`, {d['config']})", "≤ 2 frames",
                          f"{d['control_delay_p50']} (max {d['control_delay_max']})",
                          d["control_delay_p50"] <= 2))

@@ -31,6 +31,7 @@ fn shipped_profiles_are_valid() {
             "1920x1080 @ 30 fps): FFoV 480x270, ROI 480x270 -> 480x270, rgb24, pixel budget 0.1250",
         ),
         ("learned.toml", "1920x1080 @ 30 fps): FFoV 480x270, ROI 480x270 -> 480x270"),
+        ("small-objects.toml", "fovea-policy-tracking-p2.onnx with ROI encoder"),
     ] {
         let (code, stdout, stderr) = check(&configs.join(file));
         assert_eq!(code, 0, "{file}: {stderr}");

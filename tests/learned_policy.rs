@@ -74,6 +74,13 @@ fn text_policy_logits_match_pytorch() {
     parity("text");
 }
 
+/// The tracking policy of `configs/small-objects.toml`, trained on the stride-4 detector's
+/// features.
+#[test]
+fn small_objects_tracking_policy_logits_match_pytorch() {
+    parity("tracking-p2");
+}
+
 #[test]
 fn roi_encoder_loads_and_gives_distinct_features_for_distinct_crops() {
     let onnx = std::fs::read(models().join("policy/fovea-mobilenetv3-small-roi96.onnx")).unwrap();

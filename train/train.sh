@@ -7,10 +7,12 @@
 #   EPOCHS=5 TRAIN_IMAGES=100 train/train.sh detector    # a quick smoke run
 #   RESUME=1 EPOCHS=22 train/train.sh detector   # continue an interrupted run (new length 22)
 #     (the detector trains in two stages: EPOCHS for stage 1, EPOCHS2 for the fine-tune)
-#   train/train.sh detector-p2     # a stride-4 level for the ball: fovea-yolo11n-det-p2 (not yet a default)
+#   train/train.sh detector-p2     # a stride-4 level for the ball: fovea-yolo11n-det-p2 (configs/small-objects.toml)
 #   train/train.sh detector-256    # fine-tune the trained detector at 256 for configs/low-latency.toml
 #   train/train.sh detector-pets09 # fine-tune it on PETS09-S2L1 frames 1-400 for the footage evaluation
 #   train/train.sh policy          # ROI encoder + the two learned policies (tracking, text)
+#   train/train.sh policy-p2       # the tracking policy on the stride-4 detector's features, with the
+#                                  # committed encoder: fovea-policy-tracking-p2 (configs/small-objects.toml)
 #   SCENES=8 TRACKING_ITERS=300 TEXT_ITERS=300 train/train.sh policy   # a quick smoke run
 #   DETECTOR=models/detector/fovea-yolo11n-det-p2-480x288.onnx MODELS_OUT=/tmp/p2 train/train.sh policy
 #                                  # the policies on another detector's features (default: the committed one)
@@ -24,7 +26,7 @@ root="$(cd "$here/.." && pwd)"
 what="${1:-detector}"
 
 # The venv with this pipeline's pinned requirements and the project itself (editable).
-case "$what" in policy) pipeline=policy ;; *) pipeline=detector ;; esac
+case "$what" in policy | policy-p2) pipeline=policy ;; *) pipeline=detector ;; esac
 "$here/setup-venv.sh" "$pipeline"
 py="$here/.venv/bin/python"
 
@@ -77,7 +79,7 @@ case "$what" in
     ;;
   detector-p2)
     # The detector that finds the ball (models/detector/README.md, "A stride-4 level for the
-    # ball"; not yet a default): the committed
+    # ball"; the detector of configs/small-objects.toml): the committed
     # model with a fourth detection level at stride 4 (detector/yolo11n-p2.yaml; every committed
     # tensor transferred, the new level random), trained on 256x256 crops of the stage-2 data at
     # the same pixel scale. (a) One epoch of all layers on all crops; (b) layers 0-22 frozen,
@@ -173,8 +175,29 @@ case "$what" in
     # What the tracking model relies on (held-out top-1 with inputs blanked).
     "$py" -m policy.probe --data "$datadir/policy-tracking" --model "$out/fovea-policy-tracking.onnx"
     ;;
+  policy-p2)
+    # The tracking policy of configs/small-objects.toml: the default tracking model's scenes,
+    # seed and committed ROI encoder, the stride-4 detector's features (data 519 s, training
+    # 424 s here; models/policy/README.md).
+    out="$models/policy"
+    p2="$datadir/policy-tracking-p2"
+    "$root/target/release/fovea" dataset policy --task tracking --out "$p2" \
+      --scenes "${SCENES:-48}" --frames "${FRAMES:-240}" --sample-every 2 \
+      --roi-encoder "$root/models/policy/fovea-mobilenetv3-small-roi96.onnx" \
+      --detector "$root/models/detector/fovea-yolo11n-det-p2-480x288.onnx"
+    tmp="$(mktemp -d)"
+    cd "$here"
+    "$py" -m policy.train_policy --task tracking --data "$p2" \
+      --iters "${TRACKING_ITERS:-3000}" --out "$tmp"
+    mkdir -p "$out/parity"
+    cp "$tmp/fovea-policy-tracking.onnx" "$out/fovea-policy-tracking-p2.onnx"
+    cp "$tmp/fovea-policy-tracking.json" "$out/fovea-policy-tracking-p2.json"
+    rm -rf "$out/parity/tracking-p2"
+    cp -r "$tmp/parity/tracking" "$out/parity/tracking-p2"
+    rm -rf "$tmp"
+    ;;
   *)
-    echo "usage: train/train.sh detector|detector-p2|detector-256|detector-obb|detector-pets09|policy" >&2
+    echo "usage: train/train.sh detector|detector-p2|detector-256|detector-obb|detector-pets09|policy|policy-p2" >&2
     exit 2
     ;;
 esac
