@@ -39,13 +39,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 REL = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target")) / "release"
 LOGS = ROOT / "target" / "benchmarks"
+# (label, file, whether issue 17's 2-frame control-delay target applies: it names the
+# profiles of the 480x288 detector and its 256x160 fine-tune; the 200 MP profile plans on a
+# script and the small-objects profile runs the stride-4 detector)
 CONFIGS = [
-    ("default", "configs/default.toml"),
-    ("low-latency", "configs/low-latency.toml"),
-    ("learned", "configs/learned.toml"),
-    ("200 MP", "configs/sensor-200mp.toml"),
-    ("small objects", "configs/small-objects.toml"),
+    ("default", "configs/default.toml", True),
+    ("low-latency", "configs/low-latency.toml", True),
+    ("learned", "configs/learned.toml", True),
+    ("200 MP", "configs/sensor-200mp.toml", False),
+    ("small objects", "configs/small-objects.toml", False),
 ]
+DELAY_TARGET_CONFIGS = {c for _, c, target in CONFIGS if target}
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -372,10 +376,8 @@ def page(res, prev_ttff):
                      f"{c.get('median frames')} (max {c.get('max frames')})",
                      med is not None and med <= 2))
     for d in dm:
-        # The target is the detector's: configurations without one plan on a script, and the
-        # small-objects profile runs the stride-4 detector, which the target does not name.
         if (d["control_delay_p50"] is not None and d["detector_p50_ms"]
-                and "small-objects" not in d["config"]):
+                and d["config"] in DELAY_TARGET_CONFIGS):
             rows.append((f"control delay (`fovea stat`, {d['config']})", "≤ 2 frames",
                          f"{d['control_delay_p50']} (max {d['control_delay_max']})",
                          d["control_delay_p50"] <= 2))
@@ -528,7 +530,7 @@ def main():
     res["transport"] = transport()
     res["loan"] = loans()
     res["render"] = renderer()
-    res["daemon"] = [daemon_measured(label, c, a.seconds) for label, c in CONFIGS]
+    res["daemon"] = [daemon_measured(label, c, a.seconds) for label, c, _ in CONFIGS]
     res["runtime"] = runtime()
     res["ttff"] = prev.get("ttff")
     if a.ttff:

@@ -91,8 +91,8 @@ struct RoadColumn {
     haze: f32,
 }
 
-/// [`RoadColumn`]s as arrays, one entry per output column, so that a row's loops over runs
-/// of columns run over plain slices (and the compiler vectorises them).
+/// [`RoadColumn`]s as arrays, one entry per output column, so that four adjacent columns
+/// load as one lane group ([`lanes::load`]).
 #[derive(Debug, Default)]
 struct RoadColumns {
     xr: Vec<f32>,
