@@ -120,12 +120,14 @@ def loans():
     rows = []
     for line in out.splitlines():
         cells = [c.split() for c in line.split("|")]
-        if len(cells) == 5 and cells[0] and re.match(r"^[0-9.]+$", (cells[1] or ["x"])[0]):
+        if len(cells) == 7 and cells[0] and re.match(r"^[0-9.]+$", (cells[1] or ["x"])[0]):
             try:
                 u, z = [float(x) for x in cells[1]], [float(x) for x in cells[2]]
                 rows.append({"size": " ".join(cells[0]), "loan": u[0], "send": u[1], "own": u[2],
                              "zeroed_loan": z[0], "zeroed_own": z[2],
-                             "write": float(cells[3][0]), "send_unwritten": float(cells[4][0])})
+                             "write": float(cells[3][0]), "send_unwritten": float(cells[4][0]),
+                             "warm_own": float(cells[5][0]),
+                             "after_private_own": float(cells[6][0])})
             except (ValueError, IndexError):
                 continue
     if not rows:
@@ -325,11 +327,27 @@ def page(res, prev_ttff):
         rows.append(("transport: Unix socket / iceoryx2 at 24 MiB (p50)", "≥ 200×",
                      f"{r24['ratio_p50']:.0f}×", r24["ratio_p50"] >= 200))
     lo = res["loan"]["rows"]
-    own = [r["loan"] + r["send_unwritten"] for r in lo]
+    span = f"{lo[0]['size']} … {lo[-1]['size']}"
+    if all("warm_own" in r for r in lo):
+        warm = [r["warm_own"] for r in lo]
+        rows.append((f"capture path: loan + send, back to back (the calls alone, caches warm), "
+                     f"{span} (flat: within 1.5× of the 64 KiB value)", "≤ 1.5×",
+                     f"{max(warm) / warm[0]:.2f}× ({min(warm):.1f}–{max(warm):.1f} µs)",
+                     max(warm) / warm[0] <= 1.5))
+    unwritten = [r["loan"] + r["send_unwritten"] for r in lo]
+    rows.append((f"capture path: loan + send of a loan nobody wrote, frames 2 ms apart, {span} "
+                 f"(flat as in item 3)", "≤ 1.5×", f"{max(unwritten) / unwritten[0]:.2f}× "
+                 f"({min(unwritten):.1f}–{max(unwritten):.1f} µs)",
+                 max(unwritten) / unwritten[0] <= 1.5))
+    own = [r["own"] for r in lo]
     flat = max(own) / own[0]
-    rows.append((f"capture path: own CPU time per frame (loan + send, nothing written), "
-                 f"{lo[0]['size']} … {lo[-1]['size']} (flat as in item 3: within 1.5× of the "
-                 f"64 KiB value)", "≤ 1.5×", f"{flat:.2f}× ({min(own):.1f}–{max(own):.1f} µs; "
+    control = ""
+    if all("after_private_own" in r for r in lo):
+        ap = [r["after_private_own"] for r in lo]
+        control = (f"; after as many bytes written to private memory instead: "
+                   f"{min(ap):.1f}–{max(ap):.1f} µs")
+    rows.append((f"capture path: loan + send of a frame the driver wrote, {span} (flat as in "
+                 f"item 3)", "≤ 1.5×", f"{flat:.2f}× ({min(own):.1f}–{max(own):.1f} µs{control}; "
                  f"zero-filled loan {lo[0]['zeroed_loan']:.0f}–{lo[-1]['zeroed_loan']:.0f} µs)",
                  flat <= 1.5))
     mp = next((d for d in dm if d["config"].endswith("200mp.toml")), None)
@@ -418,17 +436,24 @@ def page(res, prev_ttff):
     w("`cargo bench -p fovea_shm --bench loan`: the capture thread's calls (`FramePublisher::loan`, "
       "the driver's write, `FrameLoan::send` with its notify) with a subscriber receiving every "
       "frame, each step timed on the publishing thread's CPU clock; the driver is one "
-      "`copy_from_slice` (no renderer). fovea's loan (no zero-fill) alternates frame by frame "
-      "with the same loan zero-filled (iceoryx2's `loan_slice`, fovea's loan before 1627347) and "
-      "with a send of a loan nobody wrote. Own = loan + send. µs, medians.")
+      "`copy_from_slice` (no renderer), frames 2 ms apart. Frame by frame in turn: fovea's loan "
+      "(no zero-fill), the same loan zero-filled (iceoryx2's `loan_slice`, fovea's loan before "
+      "1627347), a send of a loan nobody wrote, and two controls: *warm*, an unwritten loan sent "
+      "right after another (the calls alone, their data in the caches), and *after a private "
+      "write*, an unwritten loan sent after as many bytes were written to private memory that "
+      "neither iceoryx2 nor the kernel's shared-memory code touches. Where the second matches "
+      "the written frame's own cost and the first stays flat, what grows with the frame is the "
+      "write's eviction of caches and TLB entries, paid by whatever runs after it, not the "
+      "transport. Own = loan + send. µs, medians.")
     w("")
     w("| frame | loan | send | own | zero-filled loan | its own | driver's write | "
-      "send, nothing written |")
-    w("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+      "send, nothing written | own, warm | own after a private write |")
+    w("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in res["loan"]["rows"]:
         w(f"| {r['size']} | {r['loan']:.1f} | {r['send']:.1f} | {r['own']:.1f} | "
           f"{r['zeroed_loan']:.1f} | {r['zeroed_own']:.1f} | {r['write']:.1f} | "
-          f"{r['send_unwritten']:.1f} |")
+          f"{r['send_unwritten']:.1f} | {r.get('warm_own', float('nan')):.1f} | "
+          f"{r.get('after_private_own', float('nan')):.1f} |")
     w("")
     # ---- daemon
     w("## The daemon per configuration")

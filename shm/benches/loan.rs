@@ -18,6 +18,13 @@
 //! iceoryx2's `loan_slice` does before it hands a sample out (the daemon's loan until
 //! issue 17). The daemon's own cost is loan + send: it should not grow with the frame, while
 //! the write does (that is the pixels the driver writes).
+//!
+//! Two controls say where a size-dependent part of loan + send comes from: `warm`, an
+//! unwritten loan sent right after another (the calls alone, their data in the caches), and
+//! `after private write`, an unwritten loan sent after as many bytes were written to private
+//! memory that neither iceoryx2 nor the kernel's shared-memory code touches. When the second
+//! matches the written frame's own cost and the first stays flat, the growth is the write's
+//! eviction of caches and TLB entries, paid by whatever runs next, not the transport.
 
 use std::error::Error;
 use std::sync::Arc;
@@ -102,7 +109,15 @@ fn median(v: &mut [u64]) -> f64 {
     if v.is_empty() { 0.0 } else { v[v.len() / 2] as f64 / 1000.0 }
 }
 
-fn run_size(shm_config: &ShmConfig, size: usize, args: &Args) -> Res<[Times; 3]> {
+/// The kinds of frame measured, in turn.
+const UNINIT: usize = 0;
+const ZEROED: usize = 1;
+const UNWRITTEN: usize = 2;
+const WARM: usize = 3;
+const AFTER_PRIVATE: usize = 4;
+const KINDS: usize = 5;
+
+fn run_size(shm_config: &ShmConfig, size: usize, args: &Args) -> Res<[Times; KINDS]> {
     let shm = Shm::new("bench_loan_tx", shm_config)?;
     let camera = CameraName::new(&format!("loan{size}"))?;
     let publisher = shm.frame_publisher(&camera, Topic::Roi, Qos::frames(1), size)?;
@@ -127,29 +142,54 @@ fn run_size(shm_config: &ShmConfig, size: usize, args: &Args) -> Res<[Times; 3]>
     ready_rx.recv_timeout(Duration::from_secs(10)).map_err(|_| "the receiver did not start")?;
     publisher.update_connections()?;
     let source: Vec<u8> = (0..size).map(|i| (i * 7 + i / 4096) as u8).collect();
-    let mut times = [Times::default(), Times::default(), Times::default()];
-    for i in 0..3 * (args.warmup + args.frames) {
-        let kind = i % 3; // 0 uninit, 1 zeroed, 2 uninit and not written
+    let mut private = vec![0u8; size];
+    let mut times: [Times; KINDS] = Default::default();
+    let mut frame = 0u64;
+    let mut send_one = |write: bool, zero: bool, times: Option<&mut Times>| -> Res<()> {
         let t0 = thread_cpu_ns();
         let mut loan = publisher.loan(size)?;
-        if kind == 1 {
+        if zero {
             loan.payload_mut().fill(0);
         }
         let t1 = thread_cpu_ns();
-        if kind != 2 {
+        if write {
             loan.payload_mut().copy_from_slice(&source);
         }
         let t2 = thread_cpu_ns();
         let h = loan.header_mut();
-        h.sequence = i as u64;
+        h.sequence = frame;
+        frame += 1;
         h.publish_timestamp_ns = monotonic_ns();
         loan.send()?;
         let t3 = thread_cpu_ns();
-        if i >= 3 * args.warmup {
-            let t = &mut times[kind];
+        if let Some(t) = times {
             t.loan.push(t1 - t0);
             t.write.push(t2 - t1);
             t.send.push(t3 - t2);
+        }
+        Ok(())
+    };
+    for i in 0..KINDS * (args.warmup + args.frames) {
+        let kind = i % KINDS;
+        let t = (i >= KINDS * args.warmup).then(|| &mut times[kind]);
+        match kind {
+            UNINIT => send_one(true, false, t)?,
+            ZEROED => send_one(true, true, t)?,
+            UNWRITTEN => send_one(false, false, t)?,
+            WARM => {
+                // The same loan and send twice in a row, nothing written: the second finds
+                // iceoryx2's and the kernel's data in the caches.
+                send_one(false, false, None)?;
+                send_one(false, false, t)?;
+            }
+            AFTER_PRIVATE => {
+                // As many bytes written, but to private memory, then an unwritten loan sent:
+                // what the write's eviction of caches and TLB costs the calls after it.
+                private.copy_from_slice(&source);
+                std::hint::black_box(&mut private);
+                send_one(false, false, t)?;
+            }
+            _ => unreachable!("kind {kind} of {KINDS}"),
         }
         // Paced like a camera (the receiver keeps up), not a tight loop.
         std::thread::sleep(Duration::from_millis(2));
@@ -178,22 +218,41 @@ fn main() -> Res<()> {
         args.frames, args.warmup
     );
     println!(
-        "{:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>9} | {:>10}",
-        "frame", "loan", "send", "own", "loan+0", "send", "own", "write", "send alone"
+        "{:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>9} | {:>10} | {:>10} | {:>10}",
+        "frame",
+        "loan",
+        "send",
+        "own",
+        "loan+0",
+        "send",
+        "own",
+        "write",
+        "send alone",
+        "warm own",
+        "own after"
     );
     println!(
-        "{:>9} | {:^26} | {:^26} | {:>9} | {:>10}",
-        "", "uninit (fovea)", "zeroed (loan_slice)", "(driver)", "(unwritten)"
+        "{:>9} | {:^26} | {:^26} | {:>9} | {:>10} | {:>10} | {:>10}",
+        "",
+        "uninit (fovea)",
+        "zeroed (loan_slice)",
+        "(driver)",
+        "(unwritten)",
+        "(unwritten)",
+        "private wr."
     );
-    println!("{}", "-".repeat(92));
+    println!("{}", "-".repeat(118));
     for &size in &args.sizes {
         eprintln!("measuring {} ...", human(size));
-        let [mut u, mut z, mut n] = run_size(&config, size, &args)?;
+        let [mut u, mut z, mut n, mut warm, mut after] = run_size(&config, size, &args)?;
         let (ul, us) = (median(&mut u.loan), median(&mut u.send));
         let (zl, zs) = (median(&mut z.loan), median(&mut z.send));
         let (w, ns) = (median(&mut u.write), median(&mut n.send));
+        let warm_own = median(&mut warm.loan) + median(&mut warm.send);
+        let after_own = median(&mut after.loan) + median(&mut after.send);
         println!(
-            "{:>9} | {ul:>8.1} {us:>8.1} {:>8.1} | {zl:>8.1} {zs:>8.1} {:>8.1} | {w:>9.1} | {ns:>10.1}",
+            "{:>9} | {ul:>8.1} {us:>8.1} {:>8.1} | {zl:>8.1} {zs:>8.1} {:>8.1} | {w:>9.1} | \
+             {ns:>10.1} | {warm_own:>10.1} | {after_own:>10.1}",
             human(size),
             ul + us,
             zl + zs,
@@ -203,7 +262,14 @@ fn main() -> Res<()> {
         "own = loan + send: the daemon's per-frame cost besides the driver's write of the pixels;"
     );
     println!(
-        "send alone: the send of a loan nobody wrote just before (no caches evicted by the write)"
+        "send alone: the send of a loan nobody wrote, the frame after a zero-filled and written one;"
     );
+    println!(
+        "warm own: loan + send of an unwritten loan right after another (caches and TLB warm);"
+    );
+    println!(
+        "own after private wr.: loan + send of an unwritten loan after as many bytes were written"
+    );
+    println!("  to private memory (not shared, not iceoryx2's): the write's eviction alone");
     Ok(())
 }
