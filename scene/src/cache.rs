@@ -100,6 +100,9 @@ pub struct Renderer {
     threads: usize,
     /// Reused column tables of [`Scene::fill_background`].
     columns: Columns,
+    /// The state of the last frame asked for, by sequence: a sensor reads a frame's FFoV and
+    /// ROI one after the other, and working out where everything is costs 3–20 µs.
+    state: Option<(u64, FrameState)>,
 }
 
 impl Renderer {
@@ -118,6 +121,7 @@ impl Renderer {
             counts: RenderCounts::default(),
             threads: 1,
             columns: Columns::default(),
+            state: None,
         }
     }
 
@@ -156,7 +160,14 @@ impl Renderer {
         image: &mut ImageMut<'_>,
     ) -> Result<(), RenderError> {
         self.scene.check_request(window, image)?;
-        let state = self.scene.frame(sequence);
+        let state = match &self.state {
+            Some((seq, state)) if *seq == sequence => state.clone(),
+            _ => {
+                let state = self.scene.frame(sequence);
+                self.state = Some((sequence, state.clone()));
+                state
+            }
+        };
         let pixels = u64::from(image.width) * u64::from(image.height);
         self.counts.pixels += pixels;
         let view = match state.view {

@@ -28,6 +28,23 @@ pub(crate) const STAND_END: f32 = 0.085 * IMAGE_HEIGHT;
 pub(crate) const BOARDS_END: f32 = FAR_TOUCHLINE * IMAGE_HEIGHT - 3.5;
 /// Seconds from one possession (a player receives the ball) to the next.
 const POSSESSION_S: f64 = 2.4;
+
+/// The ball's holders of consecutive possessions `first..first + len` ([`Soccer::holders`]).
+struct Holders {
+    first: i64,
+    len: usize,
+    of: [usize; Holders::MAX],
+}
+
+impl Holders {
+    const MAX: usize = 12;
+
+    /// The holder of possession `k`, if it is here.
+    fn get(&self, k: i64) -> Option<usize> {
+        let i = usize::try_from(k.checked_sub(self.first)?).ok()?;
+        (i < self.len).then(|| self.of[i])
+    }
+}
 /// Ball radius in world units at depth scale 1.
 pub(crate) const BALL_RADIUS: f32 = 5.5;
 /// How much smaller people and the ball are under the broadcast camera (its zoom makes up
@@ -188,24 +205,36 @@ impl Soccer {
 
     /// Feet of the player who holds the ball during possession `k` (or a spot, without
     /// players).
-    fn holder_feet(&self, k: i64, t: f64) -> (f64, f64) {
+    fn holder_feet(&self, k: i64, t: f64, holders: &Holders) -> (f64, f64) {
         if self.players == 0 {
             let h = hash3(self.seed, 3, k as u64, 0);
             return (0.1 + 0.8 * f64::from(unit(h)), 0.3 + 0.6 * f64::from(unit(h >> 7)));
         }
-        self.player_at(self.holder(k), t)
+        let j = holders.get(k).unwrap_or_else(|| self.holder(k));
+        self.player_at(j, t)
     }
 
     /// Index of the player holding the ball in possession `k`. Most passes go to one of the
     /// three players nearest the passer; every fourth is a long ball to anyone.
     fn holder(&self, k: i64) -> usize {
+        let from = (!self.long_ball(k)).then(|| self.holder(k - 1));
+        self.holder_after(k, from)
+    }
+
+    /// Whether possession `k` starts with a long ball to anyone (its holder does not depend
+    /// on the passer's).
+    fn long_ball(&self, k: i64) -> bool {
+        k.rem_euclid(4) == 0 || self.players < 4
+    }
+
+    /// [`Self::holder`] of possession `k`, given the holder of possession `k - 1` where it
+    /// matters (`from`: `None` exactly when [`Self::long_ball`]).
+    fn holder_after(&self, k: i64, from: Option<usize>) -> usize {
         let n = self.players;
         let pick = |salt: u64| hash3(self.seed, 3, k as u64, salt);
-        if k.rem_euclid(4) == 0 || n < 4 {
-            let a = (pick(1) % n as u64) as usize;
-            return a;
-        }
-        let from = self.holder(k - 1);
+        let Some(from) = from else {
+            return (pick(1) % n as u64) as usize;
+        };
         let t = k as f64 * POSSESSION_S;
         let (fu, fv) = self.player_at(from, t);
         let mut near: [(f64, usize); 3] = [(f64::INFINITY, 0); 3];
@@ -223,6 +252,36 @@ impl Soccer {
         near[(pick(2) % 3) as usize].1
     }
 
+    /// The holders of every possession the ball is in between times `from` and `to` (and the
+    /// one after), each worked out once: [`Self::holder`] goes back through the passes to the
+    /// last long ball, and one frame asks for the ball at up to 14 times.
+    fn holders(&self, from: f64, to: f64) -> Holders {
+        let mut h = Holders { first: 0, len: 0, of: [0; Holders::MAX] };
+        if self.players == 0 {
+            return h;
+        }
+        let lo = (from / POSSESSION_S).floor() as i64;
+        let hi = (to / POSSESSION_S).floor() as i64 + 1;
+        // From the last long ball at or before `lo` (one of every four possessions), whose
+        // holder does not depend on an earlier one.
+        h.first = (lo - 3..=lo).rev().find(|&k| self.long_ball(k)).unwrap_or(lo);
+        for k in h.first..=hi {
+            if h.len == Holders::MAX {
+                break; // a longer span than frames ask for: the rest is worked out as asked
+            }
+            let from = if self.long_ball(k) {
+                None
+            } else if h.len == 0 {
+                Some(self.holder(k - 1))
+            } else {
+                Some(h.of[h.len - 1])
+            };
+            h.of[h.len] = self.holder_after(k, from);
+            h.len += 1;
+        }
+        h
+    }
+
     /// Where the ball sits at its holder's feet in possession `k`: in front, beside or behind
     /// them (behind, the holder's body hides it).
     fn carry_offset(&self, k: i64) -> (f64, f64) {
@@ -235,7 +294,7 @@ impl Soccer {
     }
 
     /// The ball at time `t`: normalised ground position and height above it (world units).
-    fn ball_at(&self, t: f64) -> (f64, f64, f64) {
+    fn ball_at(&self, t: f64, holders: &Holders) -> (f64, f64, f64) {
         let k = (t / POSSESSION_S).floor();
         let tau = t / POSSESSION_S - k;
         let k = k as i64;
@@ -244,13 +303,13 @@ impl Soccer {
         let hold = 0.45 + 0.3 * h(1);
         let add = |p: (f64, f64), o: (f64, f64)| (p.0 + o.0, p.1 + o.1);
         if tau < hold {
-            let (u, v) = add(self.holder_feet(k, t), self.carry_offset(k));
+            let (u, v) = add(self.holder_feet(k, t, holders), self.carry_offset(k));
             return (u, v, 0.0);
         }
         let kick = (k as f64 + hold) * POSSESSION_S;
-        let from = add(self.holder_feet(k, kick), self.carry_offset(k));
+        let from = add(self.holder_feet(k, kick, holders), self.carry_offset(k));
         let arrive = (k + 1) as f64 * POSSESSION_S;
-        let to = add(self.holder_feet(k + 1, arrive), self.carry_offset(k + 1));
+        let to = add(self.holder_feet(k + 1, arrive, holders), self.carry_offset(k + 1));
         let s = (tau - hold) / (1.0 - hold);
         // Fast off the foot, slowing towards the receiver.
         let ease = 1.0 - (1.0 - s) * (1.0 - s);
@@ -262,7 +321,7 @@ impl Soccer {
         (u, v, height)
     }
 
-    fn referee_at(&self, spec: &PersonSpec, t: f64) -> (f64, f64) {
+    fn referee_at(&self, spec: &PersonSpec, t: f64, holders: &Holders) -> (f64, f64) {
         if !self.ball {
             return spec.motion.at(t);
         }
@@ -270,7 +329,7 @@ impl Soccer {
         let mut bu = 0.0;
         let mut bv = 0.0;
         for lag in [0.6, 1.2, 1.8, 2.4] {
-            let (u, v, _) = self.ball_at(t - lag);
+            let (u, v, _) = self.ball_at(t - lag, holders);
             bu += u / 4.0;
             bv += v / 4.0;
         }
@@ -312,7 +371,7 @@ impl Soccer {
     }
 
     /// The camera at time `t`: world origin of the view and zoom.
-    fn view(&self, t: f64) -> (f32, f32, f32) {
+    fn view(&self, t: f64, holders: &Holders) -> (f32, f32, f32) {
         if self.camera == CameraMotion::Static {
             return (0.0, 0.0, 1.0);
         }
@@ -325,7 +384,7 @@ impl Soccer {
             let lag = 0.3 * f64::from(i);
             let w = 1.0 - f64::from(i) / 9.0;
             let (u, v) = if self.ball {
-                let (u, v, _) = self.ball_at(t - lag);
+                let (u, v, _) = self.ball_at(t - lag, holders);
                 (u, v)
             } else {
                 (0.5, 0.55)
@@ -355,7 +414,9 @@ impl Soccer {
 
     /// Everything drawn at time `t`, back to front, in image units.
     pub(crate) fn frame(&self, t: f64) -> FrameState {
-        let (x0, y0, zoom) = self.view(t);
+        // The camera and the referee follow where the ball was over the last 2.4 s.
+        let holders = self.holders(t - 2.4, t);
+        let (x0, y0, zoom) = self.view(t, &holders);
         let to_img = |x: f32, y: f32| ((x - x0) * zoom, (y - y0) * zoom);
         let mut state = FrameState::new(View::Pitch { x0, y0, zoom });
         let ww = f64::from(self.world_width);
@@ -398,7 +459,7 @@ impl Soccer {
         let mut shadow = None;
         for spec in &self.persons {
             let (u, v) = match spec.class {
-                ObjectClass::Referee => self.referee_at(spec, t),
+                ObjectClass::Referee => self.referee_at(spec, t, &holders),
                 _ => self.player_at((spec.id - 1) as usize, t),
             };
             let scale = Self::depth_scale(v) * object_scale * zoom;
@@ -407,7 +468,7 @@ impl Soccer {
             n += 1;
         }
         if self.ball {
-            let (u, v, height) = self.ball_at(t);
+            let (u, v, height) = self.ball_at(t, &holders);
             let radius = BALL_RADIUS * Self::depth_scale(v) * object_scale * zoom;
             let ground = to_img((u * ww) as f32, (v * wh) as f32);
             let centre = (ground.0, ground.1 - radius - height as f32 * zoom);
@@ -596,7 +657,8 @@ mod tests {
         let mut pans = Vec::new();
         for seq in 0..900u32 {
             let (t0, t1) = (f64::from(seq) / 30.0, f64::from(seq + 1) / 30.0);
-            let ((x0, y0, z0), (x1, y1, z1)) = (world.view(t0), world.view(t1));
+            let view = |t: f64| world.view(t, &world.holders(t - 2.4, t));
+            let ((x0, y0, z0), (x1, y1, z1)) = (view(t0), view(t1));
             // The pitch centre in image pixels, before and after.
             let p0 = ((960.0 - x0) * z0, (540.0 - y0) * z0);
             let p1 = ((960.0 - x1) * z1, (540.0 - y1) * z1);
@@ -608,6 +670,34 @@ mod tests {
             median > 0.5 && median < 8.0 && max < 25.0,
             "pan px/frame: median {median}, max {max}"
         );
+    }
+
+    #[test]
+    fn a_frame_s_table_of_holders_is_the_chain_of_passes() {
+        for (seed, players) in [(11, 22), (5, 3), (8, 0), (21, 9)] {
+            let cfg = SceneConfig { seed, players, ..SceneConfig::default() };
+            let world = super::Soccer::new(&cfg, 1920.0);
+            for seq in [0u32, 1, 71, 72, 73, 500, 2999] {
+                let t = f64::from(seq) / 30.0;
+                let h = world.holders(t - 2.4, t);
+                if players == 0 {
+                    assert_eq!(h.len, 0);
+                    continue;
+                }
+                // Every possession a frame asks for (the ball 2.4 s back, the next holder).
+                let lo = ((t - 2.4) / super::POSSESSION_S).floor() as i64;
+                let hi = (t / super::POSSESSION_S).floor() as i64 + 1;
+                for k in lo..=hi {
+                    assert_eq!(h.get(k), Some(world.holder(k)), "seed {seed}, frame {seq}, k {k}");
+                }
+                for (k, t2) in [(lo - 40, t - 96.0), (hi + 9, t + 30.0)] {
+                    assert_eq!(h.get(k), None, "{k}");
+                    // Outside the table the ball is where the chain of passes puts it.
+                    let far = world.holders(t2 - 2.4, t2);
+                    assert_eq!(world.ball_at(t2, &h), world.ball_at(t2, &far));
+                }
+            }
+        }
     }
 
     #[test]
