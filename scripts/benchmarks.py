@@ -326,6 +326,15 @@ def page(res, prev_ttff):
     if r24:
         rows.append(("transport: Unix socket / iceoryx2 at 24 MiB (p50)", "≥ 200×",
                      f"{r24['ratio_p50']:.0f}×", r24["ratio_p50"] >= 200))
+        # The same socket figure over the polled hand-off: the transport without the kernel's
+        # wake-up of a sleeping receiver (the socket's receiver sleeps in `read`, which at
+        # this size is a small part of its two copies).
+        if r24["polled_p50"] > 0:
+            polled_ratio = r24["socket_p50"] / r24["polled_p50"]
+            rows.append(("transport: Unix socket / iceoryx2 polled at 24 MiB (p50; the "
+                         "socket's receiver sleeps in `read`)", "≥ 200×",
+                         f"{polled_ratio:.0f}× ({r24['socket_p50']:.0f} / "
+                         f"{r24['polled_p50']:.1f} µs)", polled_ratio >= 200))
     lo = res["loan"]["rows"]
     span = f"{lo[0]['size']} … {lo[-1]['size']}"
     if all("warm_own" in r for r in lo):
