@@ -304,6 +304,16 @@ def page(res, prev_ttff):
       "part of the tests. The raw numbers are in `docs/benchmarks.json`; each tool's output in "
       "`target/benchmarks/`. Earlier hand-made measurements and their discussion: "
       "`docs/benchmarks-history.md`.")
+    if res.get("cpu_check_ms"):
+        a, b = res["cpu_check_ms"]
+        w("")
+        steal = res.get("steal_percent")
+        stolen = "" if steal is None else (
+            f" The hypervisor ran something else for {steal} % of the vCPUs' time during the run "
+            "(steal time, `/proc/stat`).")
+        w(f"How fast the machine was: one fixed piece of Python work on one core (`cpu_check`, "
+          f"best of 5) took {a} ms at the start of this run and {b} ms at its end; compare "
+          f"pages by it.{stolen}")
     w("")
     # ---- targets
     rows = []
@@ -531,6 +541,27 @@ def page(res, prev_ttff):
     return "\n".join(L)
 
 
+def cpu_check():
+    """Milliseconds one fixed piece of work takes on one core now (best of 5): printed at the
+    start and the end of a run, so that a reader sees how fast the machine was, and whether it
+    changed during the run (this VM's speed moves by up to 2x within minutes)."""
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        x = 0
+        for i in range(1_000_000):
+            x ^= (x * 31 + i) & 0xFFFFFFFF
+        best = min(best, time.perf_counter() - t)
+    return round(best * 1e3, 1)
+
+
+def cpu_times():
+    """The machine's CPU time so far from /proc/stat, in clock ticks: (all, steal). Steal is
+    time the hypervisor ran something else while a vCPU had work."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return sum(fields[:8]), (fields[7] if len(fields) > 7 else 0)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
@@ -561,11 +592,19 @@ def main():
                                  Path("/proc/cpuinfo").read_text().splitlines()
                                  if l.startswith("model name")), "?")},
     }
+    ticks0 = cpu_times()
+    res["cpu_check_ms"] = [cpu_check()]
+    say(f"CPU check: {res['cpu_check_ms'][0]} ms")
     res["transport"] = transport()
     res["loan"] = loans()
     res["render"] = renderer()
     res["daemon"] = [daemon_measured(label, c, a.seconds) for label, c, _ in CONFIGS]
     res["runtime"] = runtime()
+    res["cpu_check_ms"].append(cpu_check())
+    ticks1 = cpu_times()
+    total = ticks1[0] - ticks0[0]
+    res["steal_percent"] = round(100.0 * (ticks1[1] - ticks0[1]) / total, 1) if total > 0 else None
+    say(f"CPU check at the end: {res['cpu_check_ms'][1]} ms")
     res["ttff"] = prev.get("ttff")
     if a.ttff:
         # The new figure; the earlier ones stay beside it (the machine's speed varies by
