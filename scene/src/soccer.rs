@@ -254,7 +254,7 @@ impl Soccer {
 
     /// The holders of every possession the ball is in between times `from` and `to` (and the
     /// one after), each worked out once: [`Self::holder`] goes back through the passes to the
-    /// last long ball, and one frame asks for the ball at up to 14 times.
+    /// last long ball, and one frame asks for the ball 10 times, and 4 more per referee.
     fn holders(&self, from: f64, to: f64) -> Holders {
         let mut h = Holders { first: 0, len: 0, of: [0; Holders::MAX] };
         if self.players == 0 {
