@@ -93,7 +93,8 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
     let bytes = std::fs::read(model).with_context(|| format!("reading {}", model.display()))?;
     let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
     let typed = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
-    let plan = fovea_perception::graph::runnable(typed, threads)?;
+    let workers = fovea_perception::graph::Workers::new(threads)?;
+    let plan = fovea_perception::graph::runnable(typed, &workers)?;
     let shape: Vec<usize> = plan
         .model()
         .input_fact(0)?
@@ -108,13 +109,16 @@ fn profile_ops(model: &Path, threads: usize, runs: usize) -> anyhow::Result<(Vec
     for run in 0..runs + 2 {
         let measured = run >= 2;
         let t0 = Instant::now();
-        state.run_plan_with_eval(tvec![input.clone()], |ctx, op_state, node, inputs| {
-            let t = Instant::now();
-            let out = eval(ctx, op_state, node, inputs);
-            if measured {
-                per_node[node.id] += t.elapsed().as_secs_f64();
-            }
-            out
+        let per_node = &mut per_node;
+        workers.run(|| {
+            state.run_plan_with_eval(tvec![input.clone()], |ctx, op_state, node, inputs| {
+                let t = Instant::now();
+                let out = eval(ctx, op_state, node, inputs);
+                if measured {
+                    per_node[node.id] += t.elapsed().as_secs_f64();
+                }
+                out
+            })
         })?;
         if measured {
             total += t0.elapsed().as_secs_f64();
@@ -244,7 +248,8 @@ fn passes_ab(
     let typed = tract_onnx::onnx().model_for_read(&mut &bytes[..])?.into_typed()?;
     let stock = typed.clone().into_decluttered()?.into_optimized()?;
     let ours = fovea_perception::graph::optimize(fovea_perception::graph::declutter(typed)?)?;
-    let runnable = |m| fovea_perception::graph::runnable(m, threads);
+    let workers = fovea_perception::graph::Workers::new(threads)?;
+    let runnable = |m| fovea_perception::graph::runnable(m, &workers);
     let plans = [runnable(stock)?, runnable(ours)?];
     let mut states = plans.iter().map(|p| p.spawn()).collect::<TractResult<Vec<_>>>()?;
     let input = Tensor::from_shape(shape, input)?.into_tvalue();
@@ -253,7 +258,7 @@ fn passes_ab(
     for run in 0..iterations + 2 {
         for (i, state) in states.iter_mut().enumerate() {
             let t = Instant::now();
-            let out = state.run(tvec![input.clone()])?;
+            let out = workers.run(|| state.run(tvec![input.clone()]))?;
             if run >= 2 {
                 times[i].push(t.elapsed().as_secs_f64() * 1e3);
             }

@@ -20,8 +20,8 @@
 //! Nothing here changes what a network computes beyond floating-point summation order (1):
 //! the tests compare the rewritten max with tract's own reduction, and `fovea-bench-runtime`
 //! prints the largest difference of the detector's outputs under both sets of passes.
-//! [`runnable`] then makes the plan, with tract's thread pool when more than one thread is
-//! asked for.
+//! [`runnable`] then makes the plan, on a [`Workers`] pool when more than one thread is asked
+//! for; each run is handed to one of its workers whole ([`Workers::run`]).
 
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::internal::DimLike;
@@ -56,20 +56,66 @@ pub fn optimize(mut model: TypedModel) -> TractResult<TypedModel> {
     Ok(model)
 }
 
-/// A code-generated model in, a runnable plan out: on tract's multithreaded executor with
-/// `threads` workers when `threads > 1`, on the calling thread otherwise.
+/// The threads a network runs on: the calling thread alone, or a pool of workers that each
+/// whole run is handed to ([`Workers::run`]).
+///
+/// tract splits a large matrix product over its executor's pool. Given only the pool
+/// (`Executor::multithread`), every such product is handed from the calling thread to the
+/// workers and the caller woken when they finish: two thread wake-ups per product, 92
+/// products in the 480×288 detector, and a sleeping thread takes about 50 µs to wake on a
+/// small VM. With the run itself on a worker, a product's parts start and end inside the pool
+/// and the caller is woken once per run. Same outputs (tract splits the work the same way).
+#[derive(Debug, Clone, Default)]
+pub struct Workers {
+    pool: Option<Arc<rayon::ThreadPool>>,
+}
+
+impl Workers {
+    /// Workers for `threads` threads: none for one (the calling thread runs everything).
+    ///
+    /// # Errors
+    /// When the pool's threads cannot be started.
+    pub fn new(threads: usize) -> TractResult<Self> {
+        if threads <= 1 {
+            return Ok(Self::default());
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("tract-{i}"))
+            .build()?;
+        Ok(Self { pool: Some(Arc::new(pool)) })
+    }
+
+    /// Threads a run uses.
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
+    }
+
+    /// Runs `f` (a plan's run) on one of the workers, the caller waiting; on the calling
+    /// thread when there are none.
+    pub fn run<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(pool) => pool.install(f),
+            None => f(),
+        }
+    }
+}
+
+/// A code-generated model in, a runnable plan out: on `workers`' pool as tract's executor
+/// when there is one, on the calling thread otherwise. Run it through [`Workers::run`].
 ///
 /// # Errors
 /// Whatever tract reports for the model.
-pub fn runnable(model: TypedModel, threads: usize) -> TractResult<Arc<TypedSimplePlan>> {
-    if threads > 1 {
-        let options = RunOptions {
-            executor: Some(tract_linalg::multithread::Executor::multithread(threads)),
-            ..RunOptions::default()
-        };
-        model.into_runnable_with_options(&options)
-    } else {
-        model.into_runnable()
+pub fn runnable(model: TypedModel, workers: &Workers) -> TractResult<Arc<TypedSimplePlan>> {
+    match &workers.pool {
+        Some(pool) => {
+            let options = RunOptions {
+                executor: Some(tract_linalg::multithread::Executor::MultiThread(Arc::clone(pool))),
+                ..RunOptions::default()
+            };
+            model.into_runnable_with_options(&options)
+        }
+        None => model.into_runnable(),
     }
 }
 

@@ -181,6 +181,33 @@ fn the_saliency_model_finds_players_and_text_in_held_out_ffov_frames() {
 }
 
 #[test]
+fn two_threads_give_the_outputs_of_one_bit_for_bit() {
+    // `graph::Workers`: each run handed whole to a pool worker, tract's matrix products split
+    // over the pool from there. The split never changes a value's summation order.
+    let on = |threads| {
+        let cfg = DetectorConfig { confidence: 0.25, threads, ..DetectorConfig::default() };
+        YoloDetector::new(&model("fovea-yolo11n-det-480x288.onnx"), cfg).unwrap()
+    };
+    let (mut one, mut two) = (on(1), on(2));
+    let sensor = PixelRect::new(0, 0, 1920, 1080);
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for &(seed, seq, (kind, camera)) in &FRAMES[..4] {
+        let px = render(&held_out_scene(seed, kind, camera), seq, sensor, 480, 270);
+        one.detect(&view(&px), &mut a).unwrap();
+        two.detect(&view(&px), &mut b).unwrap();
+        let (ra, rb) = (one.raw_output().unwrap(), two.raw_output().unwrap());
+        assert_eq!(ra.len(), rb.len());
+        assert!(
+            ra.iter().zip(rb).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "seed {seed}, frame {seq}: the outputs differ"
+        );
+        let fa = one.feature_map().unwrap().data.to_vec();
+        assert_eq!(fa, two.feature_map().unwrap().data, "seed {seed}, frame {seq}: p3 differs");
+        assert_eq!(a, b, "seed {seed}, frame {seq}");
+    }
+}
+
+#[test]
 fn the_stride_4_model_runs_through_tract_and_finds_the_ball_the_committed_one_misses() {
     // models/detector/fovea-yolo11n-det-p2-480x288.onnx: four detection levels (strides 4, 8,
     // 16, 32: 11475 anchors at 480x288) through the same decoder, and the same p3 map.
