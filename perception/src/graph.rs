@@ -1,8 +1,9 @@
 //! The graph passes every network fovea runs through tract goes through, between typing and
 //! code generation. They replace tract's stock `into_decluttered()` / `into_optimized()`.
 //!
-//! Two differences from the stock passes, each measured on the 480×288 YOLO-11n detector
-//! (`docs/benchmarks.md`, the per-operator table under "Detector, ROI encoder and control delay"):
+//! Three differences from the stock passes, the first two measured on the 480×288 YOLO-11n
+//! detector (`docs/benchmarks.md`, the per-operator table under "Detector, ROI encoder and
+//! control delay"), the third on the ROI encoder (`docs/benchmarks-history.md`):
 //!
 //! 1. **No concat-then-einsum split.** tract's declutter rewrites a convolution whose input
 //!    is a channel concatenation into one matrix product per concatenated part, summed
@@ -16,10 +17,20 @@
 //!    values come from comparing the two halves of the axis, then the halves of that, and so
 //!    on: four element-wise `Max` over ever-smaller slices for 16 bins. Outputs are bit
 //!    for bit those of the reduction.
+//! 3. **Depthwise convolutions padded in front.** tract's depthwise kernel vectorises along
+//!    an output row where every tap reads inside the input, and walks the points whose taps
+//!    reach into the padding one by one. The ROI encoder's depthwise convolutions run on maps
+//!    of 48×48 down to 3×3 with 3×3 and 5×5 kernels; on the small late maps most points are
+//!    such border points. An explicit zero `Pad` before the convolution (a copy of a small
+//!    plane) and no padding of its own puts every point in the vectorised zone: the encoder
+//!    runs 1.14–1.15× faster. Each output is the same sum with the padded taps' zero products
+//!    added.
 //!
 //! Nothing here changes what a network computes beyond floating-point summation order (1):
-//! the tests compare the rewritten max with tract's own reduction, and `fovea-bench-runtime`
-//! prints the largest difference of the detector's outputs under both sets of passes.
+//! the tests compare the rewritten max with tract's own reduction and the padded
+//! convolutions' outputs with the unpadded ones (the encoder's and a detector's, equal), and
+//! `fovea-bench-runtime` prints the largest difference of the detector's outputs under
+//! tract's stock passes and these.
 //! [`runnable`] then makes the plan, on a [`Workers`] pool when more than one thread is asked
 //! for; each run is handed to one of its workers whole ([`Workers::run`]).
 
@@ -38,11 +49,19 @@ const MAX_HALVED_AXIS: usize = 64;
 ///
 /// # Errors
 /// Whatever tract reports for the model.
-pub fn declutter(mut model: TypedModel) -> TractResult<TypedModel> {
+pub fn declutter(model: TypedModel) -> TractResult<TypedModel> {
+    declutter_with(model, true)
+}
+
+/// [`declutter`], with or without [`pad_depthwise`] (the tests compare both).
+fn declutter_with(mut model: TypedModel, pad: bool) -> TractResult<TypedModel> {
     reduce_max_by_halving(&mut model)?;
     let mut passes = Optimizer::declutter();
     passes.passes.retain(|p| !format!("{p:?}").starts_with("ConcatThenEinsum"));
     passes.optimize(&mut model)?;
+    if pad {
+        pad_depthwise(&mut model)?;
+    }
     Ok(model)
 }
 
@@ -116,6 +135,68 @@ pub fn runnable(model: TypedModel, workers: &Workers) -> TractResult<Arc<TypedSi
             model.into_runnable_with_options(&options)
         }
         None => model.into_runnable(),
+    }
+}
+
+/// Gives every depthwise convolution (`f32`, one group per channel) with explicit padding a
+/// zero `Pad` in front and no padding of its own (see the module documentation). Returns how
+/// many it changed.
+///
+/// # Errors
+/// Whatever tract reports while patching.
+pub fn pad_depthwise(model: &mut TypedModel) -> TractResult<usize> {
+    use tract_onnx::tract_core::ops::array::{Pad, PadMode};
+    use tract_onnx::tract_core::ops::cnn::{Conv, PaddingSpec};
+    let mut changed = 0;
+    loop {
+        let found = model.nodes().iter().find_map(|node| {
+            let conv = node.op_as::<Conv>()?;
+            let spec = &conv.pool_spec;
+            if conv.q_params.is_some()
+                || conv.group <= 1
+                || conv.group != spec.input_channels
+                || conv.group != spec.output_channels
+            {
+                return None;
+            }
+            let PaddingSpec::Explicit(before, after) = &spec.padding else { return None };
+            if before.iter().chain(after.iter()).all(|&p| p == 0) {
+                return None;
+            }
+            let fact = model.outlet_fact(*node.inputs.first()?).ok()?;
+            (fact.datum_type == f32::datum_type()).then_some(node.id)
+        });
+        let Some(id) = found else { return Ok(changed) };
+        let node = model.node(id);
+        let Some(conv) = node.op_as::<Conv>().cloned() else { return Ok(changed) };
+        let name = node.name.clone();
+        let rank = model.outlet_fact(node.inputs[0])?.rank();
+        let PaddingSpec::Explicit(before, after) = &conv.pool_spec.padding else {
+            return Ok(changed);
+        };
+        let shape = conv.pool_spec.data_format.shape((0..rank).collect::<TVec<usize>>())?;
+        let h = shape.h_axis();
+        let mut pads = vec![(0usize, 0usize); rank];
+        for (i, (b, a)) in before.iter().zip(after.iter()).enumerate() {
+            pads[h + i] = (*b, *a);
+        }
+        let mut patch = TypedModelPatch::new(format!("{name}: pad before depthwise"));
+        let taps: TVec<OutletId> =
+            node.inputs.iter().map(|&i| patch.tap_model(model, i)).collect::<TractResult<_>>()?;
+        let padded = patch.wire_node(
+            format!("{name}.pad"),
+            Pad { pads, mode: PadMode::Constant(Arc::new(Tensor::from(0.0f32))) },
+            &[taps[0]],
+        )?[0];
+        let mut valid = conv.clone();
+        valid.pool_spec.padding = PaddingSpec::Valid;
+        let mut inputs = taps.clone();
+        inputs[0] = padded;
+        let out = patch.wire_node(format!("{name}.valid"), valid, &inputs)?[0];
+        patch.shunt_outside(model, OutletId::new(id, 0), out)?;
+        patch.apply(model)?;
+        model.compact()?;
+        changed += 1;
     }
 }
 
@@ -225,6 +306,47 @@ mod tests {
             let got = run(rewritten, &input);
             assert_eq!(got.shape(), reference.shape(), "{shape:?} axis {axis}");
             assert_eq!(values(&got), values(&reference), "{shape:?} axis {axis}");
+        }
+    }
+
+    /// The committed ROI encoder (eleven depthwise convolutions, maps of 48×48 to 3×3) and the
+    /// detector, through fovea's passes with and without [`pad_depthwise`].
+    #[test]
+    fn padded_depthwise_convolutions_give_the_same_outputs() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        for (file, changed) in [
+            ("models/policy/fovea-mobilenetv3-small-roi96.onnx", 11),
+            ("models/detector/fovea-yolo11n-det-ft256-256x160.onnx", 7),
+        ] {
+            let bytes = std::fs::read(root.join(file)).unwrap();
+            let typed = || {
+                tract_onnx::onnx().model_for_read(&mut &bytes[..]).unwrap().into_typed().unwrap()
+            };
+            let mut counted = declutter_with(typed(), false).unwrap();
+            assert_eq!(pad_depthwise(&mut counted).unwrap(), changed, "{file}");
+            assert_eq!(pad_depthwise(&mut counted).unwrap(), 0, "{file}: a second pass");
+            let shape: Vec<usize> =
+                counted.input_fact(0).unwrap().shape.as_concrete().unwrap().to_vec();
+            let count: usize = shape.iter().product();
+            // A crop-like input: a smooth gradient with a hashed texture, in the 0–255 range the
+            // encoder takes (the detector's normalised input stays finite too).
+            let data: Vec<f32> =
+                (0..count).map(|i| ((i * 7919) % 251) as f32 * 0.5 + (i % 97) as f32).collect();
+            let input = Tensor::from_shape(&shape, &data).unwrap();
+            let outputs = |pad: bool| {
+                let model = optimize(declutter_with(typed(), pad).unwrap()).unwrap();
+                let plan = model.into_runnable().unwrap();
+                plan.run(tvec![input.clone().into_tvalue()]).unwrap()
+            };
+            let (stock, padded) = (outputs(false), outputs(true));
+            assert_eq!(stock.len(), padded.len());
+            for (a, b) in stock.iter().zip(&padded) {
+                let (a, b) = (values(&a.clone().into_tensor()), values(&b.clone().into_tensor()));
+                assert_eq!(a.len(), b.len(), "{file}");
+                // Equal as numbers (a sum that was -0.0 may come out +0.0 with a zero added).
+                let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+                assert_eq!(differ, 0, "{file}: {differ} of {} outputs differ", a.len());
+            }
         }
     }
 
