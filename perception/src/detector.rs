@@ -179,8 +179,7 @@ pub struct ModelFacts {
 /// The detector.
 #[derive(Debug)]
 pub struct YoloDetector {
-    state: TypedSimpleState,
-    workers: crate::graph::Workers,
+    state: crate::graph::RunState,
     input: Arc<Tensor>,
     last_raw: Option<TValue>,
     last_p3: Option<TValue>,
@@ -250,14 +249,10 @@ impl YoloDetector {
             }
         };
         let optimized = crate::graph::optimize(typed).map_err(inference)?;
-        let workers = crate::graph::Workers::new(cfg.threads).map_err(inference)?;
-        let plan = crate::graph::runnable(optimized, &workers).map_err(inference)?;
-
-        let state = plan.spawn().map_err(inference)?;
+        let state = crate::graph::RunState::new(optimized, cfg.threads).map_err(inference)?;
         let input = Arc::new(Tensor::zero::<f32>(&[1, 3, h, w]).map_err(inference)?);
         Ok(Self {
             state,
-            workers,
             input,
             last_raw: None,
             last_p3: None,
@@ -299,10 +294,9 @@ impl YoloDetector {
         self.preprocess(frame)?;
         // The state drops its reference to the input after the run, so the buffer is ours
         // again for the next frame (no copy, no new allocation).
-        let (state, input) = (&mut self.state, &self.input);
         let outputs = self
-            .workers
-            .run(|| state.run(tvec![TValue::from_const(Arc::clone(input))]))
+            .state
+            .run(tvec![TValue::from_const(Arc::clone(&self.input))])
             .map_err(inference)?;
         let raw = outputs[0].try_as_plain_ram().map_err(inference)?;
         let raw = raw.as_slice::<f32>().map_err(inference)?;

@@ -105,11 +105,6 @@ impl Workers {
         Ok(Self { pool: Some(Arc::new(pool)) })
     }
 
-    /// Threads a run uses.
-    pub fn threads(&self) -> usize {
-        self.pool.as_ref().map_or(1, |p| p.current_num_threads())
-    }
-
     /// Runs `f` (a plan's run) on one of the workers, the caller waiting; on the calling
     /// thread when there are none.
     pub fn run<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
@@ -135,6 +130,35 @@ pub fn runnable(model: TypedModel, workers: &Workers) -> TractResult<Arc<TypedSi
             model.into_runnable_with_options(&options)
         }
         None => model.into_runnable(),
+    }
+}
+
+/// A network ready to run: its run state and the [`Workers`] each run is handed to. What the
+/// detector and the learned networks hold.
+#[derive(Debug)]
+pub struct RunState {
+    state: TypedSimpleState,
+    workers: Workers,
+}
+
+impl RunState {
+    /// The plan of a code-generated `model` ([`runnable`]) on `threads` threads, spawned.
+    ///
+    /// # Errors
+    /// Whatever tract reports for the model, or when the pool's threads cannot be started.
+    pub fn new(model: TypedModel, threads: usize) -> TractResult<Self> {
+        let workers = Workers::new(threads)?;
+        let state = runnable(model, &workers)?.spawn()?;
+        Ok(Self { state, workers })
+    }
+
+    /// One run of the network on `inputs`, through [`Workers::run`].
+    ///
+    /// # Errors
+    /// Whatever tract reports for the run.
+    pub fn run(&mut self, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let state = &mut self.state;
+        self.workers.run(|| state.run(inputs))
     }
 }
 
@@ -164,22 +188,19 @@ pub fn pad_depthwise(model: &mut TypedModel) -> TractResult<usize> {
                 return None;
             }
             let fact = model.outlet_fact(*node.inputs.first()?).ok()?;
-            (fact.datum_type == f32::datum_type()).then_some(node.id)
+            (fact.datum_type == f32::datum_type()).then(|| {
+                let pads: Vec<(usize, usize)> =
+                    before.iter().copied().zip(after.iter().copied()).collect();
+                (node.id, conv.clone(), pads, fact.rank())
+            })
         });
-        let Some(id) = found else { return Ok(changed) };
+        let Some((id, conv, spatial, rank)) = found else { return Ok(changed) };
         let node = model.node(id);
-        let Some(conv) = node.op_as::<Conv>().cloned() else { return Ok(changed) };
         let name = node.name.clone();
-        let rank = model.outlet_fact(node.inputs[0])?.rank();
-        let PaddingSpec::Explicit(before, after) = &conv.pool_spec.padding else {
-            return Ok(changed);
-        };
         let shape = conv.pool_spec.data_format.shape((0..rank).collect::<TVec<usize>>())?;
         let h = shape.h_axis();
         let mut pads = vec![(0usize, 0usize); rank];
-        for (i, (b, a)) in before.iter().zip(after.iter()).enumerate() {
-            pads[h + i] = (*b, *a);
-        }
+        pads[h..h + spatial.len()].copy_from_slice(&spatial);
         let mut patch = TypedModelPatch::new(format!("{name}: pad before depthwise"));
         let taps: TVec<OutletId> =
             node.inputs.iter().map(|&i| patch.tap_model(model, i)).collect::<TractResult<_>>()?;

@@ -22,29 +22,15 @@ pub struct NetFacts {
     pub gflops: f64,
 }
 
-/// A network's run state and the threads it runs on.
-#[derive(Debug)]
-struct Plan {
-    state: TypedSimpleState,
-    workers: crate::graph::Workers,
-}
-
-impl Plan {
-    fn run(&mut self, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
-        let state = &mut self.state;
-        self.workers.run(|| state.run(inputs))
-    }
-}
+type Plan = crate::graph::RunState;
 
 fn load(onnx: &[u8], threads: usize) -> Result<(Plan, TypedModel, NetFacts), LearnedError> {
     let model = tract_onnx::onnx().model_for_read(&mut &onnx[..]).map_err(tract)?;
     let typed = crate::graph::declutter(model.into_typed().map_err(tract)?).map_err(tract)?;
     let (parameters, gflops) = count_cost(&typed);
     let optimized = crate::graph::optimize(typed.clone()).map_err(tract)?;
-    let workers = crate::graph::Workers::new(threads).map_err(tract)?;
-    let plan = crate::graph::runnable(optimized, &workers).map_err(tract)?;
-    let state = plan.spawn().map_err(tract)?;
-    Ok((Plan { state, workers }, typed, NetFacts { parameters, gflops }))
+    let plan = Plan::new(optimized, threads).map_err(tract)?;
+    Ok((plan, typed, NetFacts { parameters, gflops }))
 }
 
 fn input_shape(model: &TypedModel, i: usize) -> Result<Vec<usize>, LearnedError> {
