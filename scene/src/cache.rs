@@ -160,14 +160,24 @@ impl Renderer {
         image: &mut ImageMut<'_>,
     ) -> Result<(), RenderError> {
         self.scene.check_request(window, image)?;
-        let state = match &self.state {
-            Some((seq, state)) if *seq == sequence => state.clone(),
-            _ => {
-                let state = self.scene.frame(sequence);
-                self.state = Some((sequence, state.clone()));
-                state
-            }
+        let state = match self.state.take() {
+            Some((seq, state)) if seq == sequence => state,
+            _ => self.scene.frame(sequence),
         };
+        self.draw(sequence, &state, window, image);
+        self.state = Some((sequence, state));
+        Ok(())
+    }
+
+    /// [`Renderer::render`] of a request [`Scene::check_request`] accepted, frame `sequence`
+    /// being `state`.
+    fn draw(
+        &mut self,
+        sequence: u64,
+        state: &FrameState,
+        window: PixelRect,
+        image: &mut ImageMut<'_>,
+    ) {
         let pixels = u64::from(image.width) * u64::from(image.height);
         self.counts.pixels += pixels;
         let view = match state.view {
@@ -180,8 +190,8 @@ impl Renderer {
             self.view_since = sequence;
         }
         if view.is_none() || sequence == self.view_since {
-            self.draw_over_fill(&state, window, image);
-            return Ok(());
+            self.draw_over_fill(state, window, image);
+            return;
         }
         let key = Key { window, width: image.width, height: image.height, layout: image.layout };
         if window.width == image.width && window.height == image.height {
@@ -200,12 +210,11 @@ impl Renderer {
         } else {
             self.seen.insert(0, key);
             self.seen.truncate(SEEN_MAX);
-            self.draw_over_fill(&state, window, image);
-            return Ok(());
+            self.draw_over_fill(state, window, image);
+            return;
         }
         self.counts.evaluated +=
-            self.scene.fill(&state, window, image, Fill::Objects, self.threads, &mut self.columns);
-        Ok(())
+            self.scene.fill(state, window, image, Fill::Objects, self.threads, &mut self.columns);
     }
 
     /// A read-out nothing is kept for: background and objects, from the column tables
